@@ -1,0 +1,455 @@
+"""Collision model: certified segment checks against the analytic terrain, and FCL.
+
+Clearance semantics (used by every planner, the grid and all path checks): a
+point is *free* when its Euclidean distance to the terrain surface is at least
+the scenario's ``clearance_m``; a segment is free when every point on it is.
+
+Segments are certified, not sampled and hoped for. The clearance d(p) is a
+distance to a set and therefore 1-Lipschitz, so on a segment [a, b] of length L
+every point has d >= (d(a) + d(b) - L) / 2. A segment is accepted when that
+bound reaches the clearance, otherwise it is bisected (down to
+``resolution_m``, below which an uncertified piece counts as blocked, a
+conservative error of at most resolution_m / 2).
+
+Exact clearance (a small minimisation per point, see :mod:`acoplan.terrain`)
+costs a few microseconds, so it is computed only where a cheap certified lower
+bound is not enough. The bound is the cone argument: if |grad h| <= G on the
+disc of radius R around the point's foot, the surface there stays under a cone
+of slope G and the distance is at least min(R, gap / sqrt(1 + G^2)) with
+gap = z - h(x, y). G comes from a raster of |grad h| made rigorous by a
+Hessian term (see :class:`ClearanceModel`).
+
+FCL (python-fcl) holds the terrain as a BVH triangle mesh. FCL has no signed
+distance against a surface mesh (a point under it looks like a point above
+it), so :class:`FclTerrain` combines its distance and nearest points with the
+analytic height test, and states the mesh's chord error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.ndimage import maximum_filter
+
+from .terrain import Terrain, _height_one, _surface_distance
+
+__all__ = ["ClearanceModel", "PathCheck", "FclTerrain", "check_path"]
+
+
+@njit(cache=True)
+def _lower_bound_one(base, peaks, px, py, pz, gx0, gy0, gdx, gloc, reach, gglob, margin):
+    gap = pz - _height_one(base, peaks, px, py)
+    if gap <= 0.0:
+        return gap
+    ix = int(round((px - gx0) / gdx))
+    iy = int(round((py - gy0) / gdx))
+    ix = min(max(ix, 0), gloc.shape[0] - 1)
+    iy = min(max(iy, 0), gloc.shape[1] - 1)
+    g = gloc[ix, iy]
+    lb_local = min(reach, gap / math.sqrt(1.0 + g * g))
+    lb_global = min(margin, gap / math.sqrt(1.0 + gglob * gglob))
+    return max(lb_local, lb_global)
+
+
+@njit(cache=True)
+def _value_one(base, peaks, px, py, pz, need, gx0, gy0, gdx, gloc, reach, gglob, margin, ex, ey, cap):
+    """A certified lower bound of clearance, exact whenever the cheap bound is below ``need``."""
+    lb = _lower_bound_one(base, peaks, px, py, pz, gx0, gy0, gdx, gloc, reach, gglob, margin)
+    if lb >= need:
+        return lb
+    gap = pz - _height_one(base, peaks, px, py)
+    mag = abs(gap)
+    if mag == 0.0:
+        return 0.0
+    d = _surface_distance(base, peaks, px, py, pz, min(mag, cap), ex.shape[0], ex, ey)
+    d = min(d, mag)
+    return d if gap > 0.0 else -d
+
+
+@njit(cache=True)
+def _node_values(base, peaks, points, need, gx0, gy0, gdx, gloc, reach, gglob, margin, cap):
+    n = points.shape[0]
+    out = np.empty(n)
+    ex = np.empty((7, peaks.shape[0]))
+    ey = np.empty((7, peaks.shape[0]))
+    for k in range(n):
+        out[k] = _value_one(base, peaks, points[k, 0], points[k, 1], points[k, 2], need,
+                            gx0, gy0, gdx, gloc, reach, gglob, margin, ex, ey, cap)
+    return out
+
+
+@njit(cache=True)
+def _certify_kernel(base, peaks, a, b, va, vb, clearance, resolution,
+                    gx0, gy0, gdx, gloc, reach, gglob, margin, cap):
+    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free?"""
+    ne = a.shape[0]
+    ok = np.zeros(ne, dtype=np.bool_)
+    ex = np.empty((7, peaks.shape[0]))
+    ey = np.empty((7, peaks.shape[0]))
+    # explicit stack of sub-segments: start point, end point, their values
+    st = np.empty((128, 8))
+    for e in range(ne):
+        length = math.sqrt((b[e, 0] - a[e, 0]) ** 2 + (b[e, 1] - a[e, 1]) ** 2 + (b[e, 2] - a[e, 2]) ** 2)
+        need = clearance + 0.5 * length
+        wa = va[e]
+        if wa < need:
+            wa = _value_one(base, peaks, a[e, 0], a[e, 1], a[e, 2], need, gx0, gy0, gdx, gloc, reach,
+                            gglob, margin, ex, ey, cap)
+        wb = vb[e]
+        if wb < need:
+            wb = _value_one(base, peaks, b[e, 0], b[e, 1], b[e, 2], need, gx0, gy0, gdx, gloc, reach,
+                            gglob, margin, ex, ey, cap)
+        if wa < clearance or wb < clearance:
+            continue
+        top = 0
+        st[0, 0] = a[e, 0]
+        st[0, 1] = a[e, 1]
+        st[0, 2] = a[e, 2]
+        st[0, 3] = b[e, 0]
+        st[0, 4] = b[e, 1]
+        st[0, 5] = b[e, 2]
+        st[0, 6] = wa
+        st[0, 7] = wb
+        top = 1
+        good = True
+        while top > 0:
+            top -= 1
+            x0 = st[top, 0]
+            y0 = st[top, 1]
+            z0 = st[top, 2]
+            x1 = st[top, 3]
+            y1 = st[top, 4]
+            z1 = st[top, 5]
+            w0 = st[top, 6]
+            w1 = st[top, 7]
+            seg = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2 + (z1 - z0) ** 2)
+            if 0.5 * (w0 + w1 - seg) >= clearance:
+                continue
+            if seg <= resolution or top + 2 > st.shape[0]:
+                good = False
+                break
+            mx = 0.5 * (x0 + x1)
+            my = 0.5 * (y0 + y1)
+            mz = 0.5 * (z0 + z1)
+            wm = _value_one(base, peaks, mx, my, mz, clearance + 0.25 * seg, gx0, gy0, gdx, gloc,
+                            reach, gglob, margin, ex, ey, cap)
+            if wm < clearance:
+                good = False
+                break
+            st[top, 0] = x0
+            st[top, 1] = y0
+            st[top, 2] = z0
+            st[top, 3] = mx
+            st[top, 4] = my
+            st[top, 5] = mz
+            st[top, 6] = w0
+            st[top, 7] = wm
+            st[top + 1, 0] = mx
+            st[top + 1, 1] = my
+            st[top + 1, 2] = mz
+            st[top + 1, 3] = x1
+            st[top + 1, 4] = y1
+            st[top + 1, 5] = z1
+            st[top + 1, 6] = wm
+            st[top + 1, 7] = w1
+            top += 2
+        ok[e] = good
+    return ok
+
+
+class ClearanceModel:
+    """Certified point and segment clearance tests for one terrain and clearance.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    extent_m : (3,) array_like
+        The world box (from the origin); the slope raster covers it plus a margin.
+    clearance_m : float
+        Required Euclidean distance to the surface.
+    reach_m : float, optional
+        Radius of the local slope bound. Bounds up to this value are cheap;
+        larger ones fall back to the (looser) global slope. Default: the
+        clearance plus 300 m, enough to certify grid edges from their ends.
+    resolution_m : float
+        Bisection stops below this segment length (a piece still uncertified
+        there counts as blocked).
+    """
+
+    def __init__(self, terrain: Terrain, extent_m, clearance_m: float, reach_m: float | None = None,
+                 resolution_m: float = 0.5):
+        self.terrain = terrain
+        self.extent = np.asarray(extent_m, dtype=float)
+        self.clearance_m = float(clearance_m)
+        self.reach_m = float(reach_m if reach_m is not None else clearance_m + 300.0)
+        self.resolution_m = float(resolution_m)
+        self.margin_m = 2.0 * self.reach_m
+        # The slope raster: spacing small against the cells and peaks, bounded in count.
+        span = float(max(self.extent[0], self.extent[1])) + 2 * self.margin_m
+        smin = float(terrain.peaks[:, 3:5].min()) if len(terrain.peaks) else 1e9
+        self.raster_m = max(min(10.0, smin / 40.0), span / 2500.0)
+        self._build_slope_raster()
+
+    def _build_slope_raster(self) -> None:
+        t = self.terrain
+        d = self.raster_m
+        m = self.margin_m
+        xs = np.arange(-m, self.extent[0] + m + d, d)
+        ys = np.arange(-m, self.extent[1] + m + d, d)
+        self._gx0 = float(xs[0])
+        self._gy0 = float(ys[0])
+        if len(t.peaks) == 0:
+            self._gloc = np.zeros((len(xs), len(ys)))
+            self._gglob = 0.0
+            return
+        p = t.peaks
+        u = (xs[None, :] - p[:, 0, None]) / p[:, 3, None]
+        v = (ys[None, :] - p[:, 1, None]) / p[:, 4, None]
+        ex = np.exp(-u * u)
+        ey = np.exp(-v * v)
+        # first and second derivatives of the 1-D factors
+        ex1 = ex * (-2 * u / p[:, 3, None])
+        ey1 = ey * (-2 * v / p[:, 4, None])
+        ex2 = ex * ((4 * u * u - 2) / p[:, 3, None] ** 2)
+        ey2 = ey * ((4 * v * v - 2) / p[:, 4, None] ** 2)
+        w = p[:, 2]
+        hx = (ex1.T * w) @ ey
+        hy = (ex.T * w) @ ey1
+        slope = np.hypot(hx, hy)
+        del hx, hy
+        hxx = (ex2.T * w) @ ey
+        hyy = (ex.T * w) @ ey2
+        hxy = (ex1.T * w) @ ey1
+        hess = np.sqrt(hxx * hxx + hyy * hyy + 2 * hxy * hxy)
+        del hxx, hyy, hxy
+        # third derivatives of one peak are bounded by 5 h / s_min^3 per entry (8 entries)
+        t3 = float(np.sum(np.abs(w) * math.sqrt(8.0) * 5.0 / np.minimum(p[:, 3], p[:, 4]) ** 3))
+        rad = d / math.sqrt(2.0)
+        # |grad h| anywhere within rad of a raster node, rigorously
+        upper = slope + rad * (hess + rad * t3)
+        half = int(math.ceil((self.reach_m + 2 * d) / d))
+        self._gloc = np.ascontiguousarray(maximum_filter(upper, size=2 * half + 1, mode="nearest"))
+        self._gglob = float(upper.max())
+
+    # -- point queries ------------------------------------------------------------
+    def _args(self):
+        return (self._gx0, self._gy0, self.raster_m, self._gloc, self.reach_m, self._gglob, self.margin_m)
+
+    def values(self, points, need: float | None = None) -> np.ndarray:
+        """Certified lower bounds of clearance, exact wherever the cheap bound is below ``need``.
+
+        ``need`` defaults to the clearance, so ``values(p) >= clearance_m`` is
+        exactly the free-point test.
+        """
+        p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        need = self.clearance_m if need is None else float(need)
+        t = self.terrain
+        return _node_values(t.base_m, t.peaks, p, need, *self._args(), max(4 * self.reach_m, 1.0))
+
+    def points_free(self, points) -> np.ndarray:
+        return self.values(points) >= self.clearance_m
+
+    # -- segment queries ----------------------------------------------------------
+    def segments_free(self, a, b, va=None, vb=None) -> np.ndarray:
+        """Is each segment a[i] -> b[i] free? Certified (see module docstring).
+
+        ``va``/``vb`` may carry known lower bounds of the endpoint clearances.
+        """
+        a = np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, 3))
+        b = np.ascontiguousarray(np.asarray(b, dtype=np.float64).reshape(-1, 3))
+        if a.shape != b.shape:
+            raise ValueError(f"segment endpoint arrays differ in shape: {a.shape} vs {b.shape}")
+        va = np.full(len(a), -np.inf) if va is None else np.ascontiguousarray(va, dtype=np.float64)
+        vb = np.full(len(b), -np.inf) if vb is None else np.ascontiguousarray(vb, dtype=np.float64)
+        t = self.terrain
+        return _certify_kernel(t.base_m, t.peaks, a, b, va, vb, self.clearance_m, self.resolution_m,
+                               *self._args(), max(4 * self.reach_m, 1.0))
+
+    def path_free(self, path) -> np.ndarray:
+        """Per segment of a polyline: is it free?"""
+        p = np.asarray(path, dtype=float).reshape(-1, 3)
+        if len(p) < 2:
+            return self.points_free(p)
+        return self.segments_free(p[:-1], p[1:])
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Outcome of :func:`check_path`.
+
+    ``collision_free`` is the certified verdict over every segment;
+    ``min_clearance_m`` the smallest exact clearance over the path sampled
+    every ``spacing_m`` (so it can exceed the true minimum by at most
+    spacing_m / 2), with where it occurs.
+    """
+
+    collision_free: bool
+    min_clearance_m: float
+    worst_point_m: tuple[float, float, float]
+    first_bad_segment: int | None
+    inside_world: bool
+    message: str
+
+
+def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | None = None) -> PathCheck:
+    """Check a polyline against the scenario's terrain, clearance and world box."""
+    from .metrics import resample_polyline  # local: metrics is a sibling leaf module
+
+    p = np.asarray(path, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0 or not np.isfinite(p).all():
+        raise ValueError(f"path must be a finite (N, 3) array, got shape {p.shape}")
+    model = model or scenario_model(scenario)
+    seg_ok = model.path_free(p) if len(p) > 1 else model.points_free(p)
+    bad = np.flatnonzero(~seg_ok)
+    dense = resample_polyline(p, spacing_m) if len(p) > 1 else p
+    clr = scenario.terrain.clearance(dense, cap_m=max(4 * scenario.clearance_m, 200.0))
+    k = int(np.argmin(clr))
+    size = scenario.size
+    tol = 1e-6
+    inside = bool(((dense >= -tol) & (dense <= size + tol)).all())
+    free = bool(len(bad) == 0) and inside
+    if free:
+        msg = "collision-free"
+    elif not inside:
+        msg = "path leaves the world box"
+    else:
+        i = int(bad[0])
+        msg = (f"segment {i} ({p[i].round(1).tolist()} -> {p[min(i + 1, len(p) - 1)].round(1).tolist()}) "
+               f"comes closer than {scenario.clearance_m} m to the terrain; min clearance "
+               f"{clr[k]:.1f} m at {dense[k].round(1).tolist()}")
+    return PathCheck(free, float(clr[k]), tuple(float(v) for v in dense[k]),
+                     None if len(bad) == 0 else int(bad[0]), inside, msg)
+
+
+_MODEL_CACHE: dict = {}
+
+
+def scenario_model(scenario, reach_m: float | None = None) -> ClearanceModel:
+    """The (cached) clearance model of a scenario."""
+    key = (scenario.base_m, scenario.peaks, scenario.world.size_m, scenario.clearance_m, reach_m)
+    m = _MODEL_CACHE.get(key)
+    if m is None:
+        if len(_MODEL_CACHE) > 16:
+            _MODEL_CACHE.clear()
+        m = ClearanceModel(scenario.terrain, scenario.size, scenario.clearance_m, reach_m=reach_m)
+        _MODEL_CACHE[key] = m
+    return m
+
+
+class FclTerrain:
+    """The terrain as a python-fcl BVH triangle mesh, with signed distance queries.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    extent_m : (3,) array_like
+        World box; the mesh covers its xy footprint plus ``margin_m``.
+    spacing_m : float
+        Vertex spacing of the heightfield mesh.
+
+    Attributes
+    ----------
+    chord_error_m : float
+        Upper bound of |mesh - surface| in height: a linear interpolant on a
+        triangle of edge s deviates by at most H s^2 / 2 for a surface whose
+        Hessian norm is at most H (a rigorous, loose bound).
+    """
+
+    def __init__(self, terrain: Terrain, extent_m, spacing_m: float = 50.0, margin_m: float = 200.0):
+        import fcl  # python-fcl
+
+        self.terrain = terrain
+        ext = np.asarray(extent_m, dtype=float)
+        xs = np.arange(-margin_m, ext[0] + margin_m + spacing_m, spacing_m)
+        ys = np.arange(-margin_m, ext[1] + margin_m + spacing_m, spacing_m)
+        hz = terrain.height_grid(xs, ys)
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        verts = np.column_stack([X.ravel(), Y.ravel(), hz.ravel()])
+        nx, ny = len(xs), len(ys)
+        idx = np.arange(nx * ny).reshape(nx, ny)
+        a = idx[:-1, :-1].ravel()
+        b = idx[1:, :-1].ravel()
+        c = idx[1:, 1:].ravel()
+        d = idx[:-1, 1:].ravel()
+        tris = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+        self.vertices = verts
+        self.triangles = tris
+        mesh = fcl.BVHModel()
+        mesh.beginModel(len(verts), len(tris))
+        mesh.addSubModel(verts, tris)
+        mesh.endModel()
+        self._fcl = fcl
+        self._obj = fcl.CollisionObject(mesh, fcl.Transform())
+        self.spacing_m = float(spacing_m)
+        self.chord_error_m = 0.5 * terrain.hessian_bound() * (spacing_m * math.sqrt(2.0)) ** 2
+
+    def nearest(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Signed distance, nearest surface point and unit normal (pointing up/out) per point.
+
+        Above the surface FCL's mesh distance is used; below it (where FCL
+        reports a positive distance) the sign comes from the height test and the
+        normal is the surface normal (-h_x, -h_y, 1) / norm.
+        """
+        fcl = self._fcl
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        n = len(p)
+        dist = np.empty(n)
+        near = np.empty((n, 3))
+        sphere = fcl.Sphere(1e-3)
+        req = fcl.DistanceRequest(enable_nearest_points=True)
+        for i in range(n):
+            obj = fcl.CollisionObject(sphere, fcl.Transform(p[i]))
+            res = fcl.DistanceResult()  # a reused result keeps the old minimum
+            d = fcl.distance(obj, self._obj, req, res)
+            dist[i] = d + 1e-3
+            near[i] = res.nearest_points[1]
+        gap = self.terrain.vertical_gap(p)
+        hx, hy = self.terrain.gradient(p[:, 0], p[:, 1])
+        normal = np.column_stack([-hx, -hy, np.ones(n)])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        above = gap > 0
+        vec = p - near
+        vn = np.linalg.norm(vec, axis=1)
+        use = above & (vn > 1e-9)
+        normal[use] = vec[use] / vn[use, None]
+        below = ~above
+        dist[below] = -np.minimum(dist[below], np.abs(gap[below]))
+        near[below] = np.column_stack([p[below, 0], p[below, 1], p[below, 2] - gap[below]])
+        return dist, near, normal
+
+    def capsules_collide(self, a, b, radius_m: float) -> np.ndarray:
+        """Does the capsule of ``radius_m`` around each segment touch the mesh, or dip under it?"""
+        fcl = self._fcl
+        a = np.asarray(a, dtype=float).reshape(-1, 3)
+        b = np.asarray(b, dtype=float).reshape(-1, 3)
+        out = np.zeros(len(a), dtype=bool)
+        req = fcl.CollisionRequest()
+        for i in range(len(a)):
+            v = b[i] - a[i]
+            L = float(np.linalg.norm(v))
+            if L < 1e-9:
+                shape, tf = fcl.Sphere(radius_m), fcl.Transform(a[i])
+            else:
+                z = np.array([0.0, 0.0, 1.0])
+                axis = np.cross(z, v / L)
+                s = np.linalg.norm(axis)
+                cth = float(np.dot(z, v / L))
+                if s < 1e-12:
+                    R = np.eye(3) if cth > 0 else np.diag([1.0, -1.0, -1.0])
+                else:
+                    k = axis / s
+                    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+                    ang = math.atan2(s, cth)
+                    R = np.eye(3) + math.sin(ang) * K + (1 - math.cos(ang)) * K @ K
+                shape, tf = fcl.Capsule(radius_m, L), fcl.Transform(R, 0.5 * (a[i] + b[i]))
+            res = fcl.CollisionResult()
+            out[i] = fcl.collide(fcl.CollisionObject(shape, tf), self._obj, req, res) > 0
+        # a capsule entirely under the surface does not touch the mesh: height test
+        for lo, hi in ((a, b),):
+            mid = 0.5 * (lo + hi)
+            out |= (self.terrain.vertical_gap(lo) < 0) | (self.terrain.vertical_gap(hi) < 0) | (
+                self.terrain.vertical_gap(mid) < 0)
+        return out

@@ -1,0 +1,327 @@
+"""The paper's 3D grid and the two search graphs built on it.
+
+Grid nodes sit at ``index * cell_m`` from the origin, ``floor(size/cell) + 1``
+per axis (101 x 101 x 21 for the paper's world at 100 m). A node is
+traversable (1) when its Euclidean clearance reaches the scenario's
+``clearance_m``, otherwise 0. Edges are never assumed free because their ends
+are: each is certified by :class:`acoplan.collision.ClearanceModel`.
+
+Both graphs share the grid's flat node numbering ``(i * ny + j) * nz + k`` and
+are stored the same way: a table of index offsets (directions) and a boolean
+``edge_ok[node, direction]``. The planners walk them by index arithmetic, so
+no adjacency list is ever built.
+
+* **grid26** — the 26-connected grid (A*'s graph in the paper).
+* **layered** — the ACO's graph: planes across the dominant axis of
+  start->goal (the axis with the largest |goal - start| component), one plane
+  per grid index from the start's plane to the goal's, and an ant advances one
+  plane per step, towards the goal, to a node within +-k cells in each of the
+  other two axes. It therefore serves any start and goal (goal west of start:
+  the planes run towards -x; start and goal on the same x: the planes run
+  along y).
+
+Start and goal need not be grid nodes. They are joined to nearby nodes by
+certified segments: for grid26 the 27 nodes around the nearest node, for the
+layered graph the (2k+1)^2 window of the first (last) plane. A path is then
+``[start, node, ..., node, goal]`` and begins and ends exactly there. When the
+straight segment start->goal is itself free, it is the answer and no search
+is needed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .collision import ClearanceModel, scenario_model
+
+__all__ = ["Grid", "SearchGraph", "build_grid", "grid26_graph", "layered_graph"]
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """Traversability of the grid nodes.
+
+    Attributes
+    ----------
+    shape : (nx, ny, nz)
+    cell_m : (3,) float array
+    free : (nx, ny, nz) bool — the paper's 1 / 0
+    value : (nx, ny, nz) float — certified lower bound of each node's clearance
+        (exact near the terrain, where it decides traversability)
+    model : the ClearanceModel used to certify edges
+    """
+
+    shape: tuple[int, int, int]
+    cell_m: np.ndarray
+    free: np.ndarray
+    value: np.ndarray
+    model: ClearanceModel = field(repr=False)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(np.prod(self.shape))
+
+    def positions(self, flat_idx) -> np.ndarray:
+        """Metres of flat node indices, shape (..., 3)."""
+        nx, ny, nz = self.shape
+        idx = np.asarray(flat_idx)
+        i, rem = np.divmod(idx, ny * nz)
+        j, k = np.divmod(rem, nz)
+        return np.stack([i, j, k], axis=-1) * self.cell_m
+
+    def flat(self, ijk) -> np.ndarray:
+        ijk = np.asarray(ijk)
+        nx, ny, nz = self.shape
+        return (ijk[..., 0] * ny + ijk[..., 1]) * nz + ijk[..., 2]
+
+    def nearest_index(self, point) -> np.ndarray:
+        ijk = np.rint(np.asarray(point, dtype=float) / self.cell_m).astype(np.int64)
+        return np.clip(ijk, 0, np.array(self.shape) - 1)
+
+
+def build_grid(scenario, model: ClearanceModel | None = None) -> Grid:
+    """Mark every node of the scenario's grid traversable or not."""
+    cell = scenario.cell
+    shape = tuple(int(math.floor(s / c + 1e-9)) + 1 for s, c in zip(scenario.world.size_m, cell))
+    model = model or scenario_model(scenario)
+    nx, ny, nz = shape
+    xs = np.arange(nx) * cell[0]
+    ys = np.arange(ny) * cell[1]
+    zs = np.arange(nz) * cell[2]
+    h = scenario.terrain.height_grid(xs, ys)
+    gap = zs[None, None, :] - h[:, :, None]
+    # The cheap certified bound first, with the column's local slope; the exact
+    # clearance only in the thin band near the surface where the bound is not
+    # enough to certify the node and its edges.
+    ix = np.clip(np.rint((xs - model._gx0) / model.raster_m).astype(int), 0, model._gloc.shape[0] - 1)
+    iy = np.clip(np.rint((ys - model._gy0) / model.raster_m).astype(int), 0, model._gloc.shape[1] - 1)
+    g = model._gloc[np.ix_(ix, iy)][:, :, None]
+    with np.errstate(invalid="ignore"):
+        lb_local = np.minimum(model.reach_m, gap / np.sqrt(1 + g * g))
+        lb_glob = np.minimum(model.margin_m, gap / math.sqrt(1 + model._gglob**2))
+    value = np.where(gap <= 0, gap, np.maximum(lb_local, lb_glob))
+    need = scenario.clearance_m + 0.5 * float(np.linalg.norm(cell)) * 3.0
+    band = (value < need) & (gap > 0)
+    if band.any():
+        bi = np.flatnonzero(band.ravel())
+        pts = np.stack(np.unravel_index(bi, shape), axis=-1) * cell
+        vals = model.values(pts, need=need)
+        flat_val = value.ravel()
+        flat_val[bi] = np.maximum(flat_val[bi], vals)
+        value = flat_val.reshape(shape)
+    free = value >= scenario.clearance_m
+    return Grid(shape=shape, cell_m=cell, free=free, value=value, model=model)
+
+
+@dataclass(frozen=True, eq=False)
+class SearchGraph:
+    """A graph over grid nodes, walked by index arithmetic.
+
+    Attributes
+    ----------
+    kind : "grid26" or "layered"
+    grid : the Grid
+    directions : (M, 3) int — index offsets of the edges
+    offsets : (M,) int — the same offsets in flat indices
+    dir_len_m : (M,) float — edge lengths
+    edge_ok : (N, M) bool — node n has a free edge along direction m
+    start, goal : (3,) float
+    start_nodes, start_cost_m : nodes joined to the start, and segment lengths
+    goal_nodes, goal_cost_m : nodes joined to the goal, and segment lengths
+    direct_ok : bool — the straight segment start->goal is free
+    axis, sign, layer0, n_layers : layered graphs only: the dominant axis, the
+        direction of travel along it (+1/-1), the start plane's index and the
+        number of planes (axis = -1 for grid26)
+    k_window : lateral window of the layered graph (0 for grid26)
+    """
+
+    kind: Literal["grid26", "layered"]
+    grid: Grid
+    directions: np.ndarray
+    offsets: np.ndarray
+    dir_len_m: np.ndarray
+    edge_ok: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    start_nodes: np.ndarray
+    start_cost_m: np.ndarray
+    goal_nodes: np.ndarray
+    goal_cost_m: np.ndarray
+    direct_ok: bool
+    axis: int = -1
+    sign: int = 1
+    layer0: int = 0
+    n_layers: int = 0
+    k_window: int = 0
+
+    @property
+    def n_nodes(self) -> int:
+        return self.grid.n_nodes
+
+    def layer_of(self, flat_idx) -> np.ndarray:
+        """Layer number g (0 at the start plane) of flat node indices (layered graphs)."""
+        if self.kind != "layered":
+            raise ValueError("layer_of is defined for layered graphs only")
+        ijk = np.stack(np.unravel_index(np.asarray(flat_idx), self.grid.shape), axis=-1)
+        return (ijk[..., self.axis] - self.layer0) * self.sign
+
+    def path_from_nodes(self, nodes) -> np.ndarray:
+        """[start, positions of nodes..., goal]."""
+        return np.vstack([self.start[None], self.grid.positions(np.asarray(nodes, dtype=np.int64)).reshape(-1, 3),
+                          self.goal[None]])
+
+    def neighbours(self, node: int) -> tuple[np.ndarray, np.ndarray]:
+        """Free successors of a node and the edge lengths (for tests and tools, not the hot path)."""
+        m = np.flatnonzero(self.edge_ok[node])
+        return node + self.offsets[m], self.dir_len_m[m]
+
+    def to_csgraph(self):
+        """The graph as a scipy.sparse CSR matrix with the start as node N and the goal as N+1."""
+        from scipy.sparse import csr_matrix
+
+        n = self.n_nodes
+        rows, cols = np.nonzero(self.edge_ok)
+        dst = rows + self.offsets[cols]
+        w = self.dir_len_m[cols]
+        r = [rows, np.full(len(self.start_nodes), n), self.goal_nodes]
+        c = [dst, self.start_nodes, np.full(len(self.goal_nodes), n + 1)]
+        ww = [w, self.start_cost_m, self.goal_cost_m]
+        if self.direct_ok:
+            r.append(np.array([n]))
+            c.append(np.array([n + 1]))
+            ww.append(np.array([float(np.linalg.norm(self.goal - self.start))]))
+        return csr_matrix((np.concatenate(ww), (np.concatenate(r), np.concatenate(c))), shape=(n + 2, n + 2))
+
+
+def _edge_mask(grid: Grid, directions: np.ndarray, source_mask: np.ndarray | None = None) -> np.ndarray:
+    """edge_ok (N, M) for the given directions, every edge certified."""
+    shape = np.array(grid.shape)
+    n = grid.n_nodes
+    m = len(directions)
+    edge_ok = np.zeros((n, m), dtype=bool)
+    free = grid.free
+    val = grid.value
+    cell = grid.cell_m
+    clearance = grid.model.clearance_m
+    for d, off in enumerate(directions):
+        # slices of source and destination nodes for this offset
+        src = tuple(slice(max(0, -o), s - max(0, o)) for o, s in zip(off, shape))
+        dst = tuple(slice(max(0, o), s - max(0, -o)) for o, s in zip(off, shape))
+        ok = free[src] & free[dst]
+        if source_mask is not None:
+            ok &= source_mask[src]
+        length = float(np.linalg.norm(off * cell))
+        # the Lipschitz bound from the two ends settles most edges at once
+        sure = ok & (0.5 * (val[src] + val[dst] - length) >= clearance)
+        unsure = ok & ~sure
+        if unsure.any():
+            loc = np.nonzero(unsure)
+            ijk = np.stack(loc, axis=-1) + np.array([s.start for s in src])
+            a = ijk * cell
+            b = (ijk + off) * cell
+            va = val[src][loc]
+            vb = val[dst][loc]
+            res = grid.model.segments_free(a, b, va, vb)
+            sure[loc] = res
+        full = np.zeros(grid.shape, dtype=bool)
+        full[src] = sure
+        edge_ok[:, d] = full.ravel()
+    return edge_ok
+
+
+def _links(grid: Grid, point: np.ndarray, candidates: np.ndarray, to_point: bool):
+    """Certified segments between a point and candidate flat nodes."""
+    candidates = candidates[grid.free.ravel()[candidates]]
+    if len(candidates) == 0:
+        return candidates.astype(np.int64), np.zeros(0)
+    pos = grid.positions(candidates)
+    pts = np.broadcast_to(point, pos.shape)
+    ok = grid.model.segments_free(pos, pts) if to_point else grid.model.segments_free(pts, pos)
+    nodes = candidates[ok].astype(np.int64)
+    return nodes, np.linalg.norm(grid.positions(nodes) - point, axis=-1)
+
+
+def _window(grid: Grid, center: np.ndarray, half: np.ndarray) -> np.ndarray:
+    lo = np.maximum(center - half, 0)
+    hi = np.minimum(center + half, np.array(grid.shape) - 1)
+    axes = [np.arange(lo[i], hi[i] + 1) for i in range(3)]
+    ijk = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return grid.flat(ijk).astype(np.int64)
+
+
+def _offsets(grid: Grid, directions: np.ndarray) -> np.ndarray:
+    nx, ny, nz = grid.shape
+    return ((directions[:, 0] * ny + directions[:, 1]) * nz + directions[:, 2]).astype(np.int64)
+
+
+def grid26_graph(scenario, grid: Grid | None = None) -> SearchGraph:
+    """The 26-connected grid graph of a scenario."""
+    grid = grid or build_grid(scenario)
+    dirs = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)], dtype=np.int64)
+    edge_ok = _edge_mask(grid, dirs)
+    start, goal = scenario.start, scenario.goal
+    one = np.ones(3, dtype=np.int64)
+    s_nodes, s_cost = _links(grid, start, _window(grid, grid.nearest_index(start), one), to_point=False)
+    g_nodes, g_cost = _links(grid, goal, _window(grid, grid.nearest_index(goal), one), to_point=True)
+    direct = bool(grid.model.segments_free(start, goal)[0])
+    return SearchGraph("grid26", grid, dirs, _offsets(grid, dirs), np.linalg.norm(dirs * grid.cell_m, axis=1),
+                       edge_ok, start, goal, s_nodes, s_cost, g_nodes, g_cost, direct)
+
+
+def layered_graph(scenario, k: int = 2, grid: Grid | None = None, axis: int | None = None) -> SearchGraph:
+    """The ACO's layered graph: one plane per grid index along the dominant axis.
+
+    Parameters
+    ----------
+    k : int
+        Lateral window: from plane g an ant moves to plane g+1 at most k cells
+        away in each of the two other axes ((2k+1)^2 candidates).
+    axis : int, optional
+        Force the layering axis (0, 1, 2); default the dominant axis of start->goal.
+    """
+    if k < 1:
+        raise ValueError(f"layered graph window k must be >= 1, got {k}")
+    grid = grid or build_grid(scenario)
+    start, goal = scenario.start, scenario.goal
+    delta = (goal - start) / grid.cell_m
+    axis = int(np.argmax(np.abs(delta))) if axis is None else int(axis)
+    s_idx = grid.nearest_index(start)
+    g_idx = grid.nearest_index(goal)
+    sign = 1 if g_idx[axis] >= s_idx[axis] else -1
+    layer0 = int(s_idx[axis])
+    n_layers = abs(int(g_idx[axis]) - layer0) + 1
+    others = [a for a in range(3) if a != axis]
+    dirs = []
+    for u, v in itertools.product(range(-k, k + 1), repeat=2):
+        d = [0, 0, 0]
+        d[axis] = sign
+        d[others[0]] = u
+        d[others[1]] = v
+        dirs.append(d)
+    dirs = np.array(dirs, dtype=np.int64)
+    # only planes layer0 .. last-1 have outgoing edges
+    src_mask = np.zeros(grid.shape, dtype=bool)
+    lo, hi = sorted((layer0, int(g_idx[axis])))
+    sl = [slice(None)] * 3
+    if n_layers > 1:
+        if sign > 0:
+            sl[axis] = slice(lo, hi)
+        else:
+            sl[axis] = slice(lo + 1, hi + 1)
+        src_mask[tuple(sl)] = True
+    edge_ok = _edge_mask(grid, dirs, src_mask)
+    half = np.full(3, k, dtype=np.int64)
+    half[axis] = 0
+    s_center = s_idx.copy()
+    g_center = g_idx.copy()
+    s_nodes, s_cost = _links(grid, start, _window(grid, s_center, half), to_point=False)
+    g_nodes, g_cost = _links(grid, goal, _window(grid, g_center, half), to_point=True)
+    direct = bool(grid.model.segments_free(start, goal)[0])
+    return SearchGraph("layered", grid, dirs, _offsets(grid, dirs), np.linalg.norm(dirs * grid.cell_m, axis=1),
+                       edge_ok, start, goal, s_nodes, s_cost, g_nodes, g_cost, direct,
+                       axis=axis, sign=sign, layer0=layer0, n_layers=n_layers, k_window=k)
