@@ -405,7 +405,13 @@ class FclTerrain:
             res = fcl.DistanceResult()  # a reused result keeps the old minimum
             d = fcl.distance(obj, self._obj, req, res)
             dist[i] = d + 1e-3
-            near[i] = res.nearest_points[1]
+            # python-fcl reports the mesh's nearest point in world coordinates
+            # and the sphere's in its local frame, in an order that depends on
+            # the geometry types: the mesh point is the one at distance d from p.
+            c0, c1 = np.asarray(res.nearest_points[0]), np.asarray(res.nearest_points[1])
+            e0 = abs(np.linalg.norm(c0 - p[i]) - dist[i])
+            e1 = abs(np.linalg.norm(c1 - p[i]) - dist[i])
+            near[i] = c0 if e0 <= e1 else c1
         gap = self.terrain.vertical_gap(p)
         hx, hy = self.terrain.gradient(p[:, 0], p[:, 1])
         normal = np.column_stack([-hx, -hy, np.ones(n)])
@@ -447,9 +453,7 @@ class FclTerrain:
                 shape, tf = fcl.Capsule(radius_m, L), fcl.Transform(R, 0.5 * (a[i] + b[i]))
             res = fcl.CollisionResult()
             out[i] = fcl.collide(fcl.CollisionObject(shape, tf), self._obj, req, res) > 0
-        # a capsule entirely under the surface does not touch the mesh: height test
-        for lo, hi in ((a, b),):
-            mid = 0.5 * (lo + hi)
-            out |= (self.terrain.vertical_gap(lo) < 0) | (self.terrain.vertical_gap(hi) < 0) | (
-                self.terrain.vertical_gap(mid) < 0)
+        # A capsule entirely under the surface does not touch the mesh; one that
+        # crosses it does. So an end under the surface is the remaining case.
+        out |= (self.terrain.vertical_gap(a) < 0) | (self.terrain.vertical_gap(b) < 0)
         return out

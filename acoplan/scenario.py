@@ -150,8 +150,9 @@ class Scenario:
         """Load a bare name from ``data/scenarios/`` or a path to a TOML file."""
         text = str(name_or_path)
         path = Path(text)
-        if not (text.endswith(".toml") or path.exists() or "/" in text or "\\" in text):
-            path = scenarios_dir() / f"{text}.toml"
+        bundled = scenarios_dir() / (text if text.endswith(".toml") else f"{text}.toml")
+        if not path.exists() and "/" not in text and "\\" not in text:
+            path = bundled
             if not path.exists():
                 known = ", ".join(sorted(p.stem for p in scenarios_dir().glob("*.toml")))
                 raise ScenarioError(f"{text}: no such scenario (known names: {known}; or give a path to a .toml file)")
@@ -162,6 +163,8 @@ class Scenario:
                 data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ScenarioError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
         except OSError as exc:
             raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
         return cls.from_dict(data, source=str(path))
@@ -213,6 +216,11 @@ class Scenario:
             vals = {}
             for k in _PEAK_KEYS:
                 vals[k] = r.number(pk, k, f"{where}.{k}", positive=k in ("sx_m", "sy_m"))
+            for k in ("sx_m", "sy_m"):
+                # a peak narrower than a metre is no terrain a grid can hold (and
+                # its exp() overflows the analytic derivatives)
+                if vals[k] < 1.0:
+                    raise r.fail(f"{where}.{k}", f"must be at least 1 m, got {vals[k]}")
             peaks.append(Peak(**vals))
 
         m = data["mission"]
@@ -268,11 +276,21 @@ class Scenario:
                     f"closer than mission.clearance_m = {self.clearance_m} by {self.clearance_m - clr:.1f} m"
                 )
 
+    def to_dict(self) -> dict:
+        """The scenario as a table with the file's keys (``from_dict`` inverts it)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "world": {"size_m": list(self.world.size_m), "cell_m": list(self.world.cell_m)},
+            "terrain": {"base_m": self.base_m, "peaks": [dataclasses.asdict(p) for p in self.peaks]},
+            "mission": {"start_m": list(self.start_m), "goal_m": list(self.goal_m), "clearance_m": self.clearance_m},
+            "vehicle": dataclasses.asdict(self.vehicle),
+        }
+
     def replace(self, **changes) -> "Scenario":
-        """A copy with fields changed (validated again)."""
+        """A copy with top-level fields changed, validated like a file."""
         sc = dataclasses.replace(self, **changes)
-        sc.validate()
-        return sc
+        return Scenario.from_dict(sc.to_dict(), source=self.source)
 
     # -- derived --------------------------------------------------------------------
     @cached_property
@@ -304,6 +322,6 @@ class Scenario:
 
     def with_cell(self, cell_m: float | tuple[float, float, float]) -> "Scenario":
         """The same scenario on another grid resolution."""
-        if np.isscalar(cell_m):
-            cell_m = (float(cell_m),) * 3  # type: ignore[assignment]
-        return dataclasses.replace(self, world=World(size_m=self.world.size_m, cell_m=tuple(cell_m)))  # type: ignore[arg-type]
+        d = self.to_dict()
+        d["world"]["cell_m"] = float(cell_m) if np.isscalar(cell_m) else list(cell_m)  # type: ignore[arg-type]
+        return Scenario.from_dict(d, source=self.source)

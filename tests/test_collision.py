@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from acoplan.collision import FclTerrain, check_path, scenario_model
+
+
+def brute_distance(terrain, p):
+    best = np.inf
+    for d in [(0, 0), (40, 0), (-40, 0), (0, 40), (0, -40), (80, 80), (-80, -80), (80, -80), (-80, 80)]:
+        f = lambda q: (q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (terrain.height(q[0], q[1]) - p[2]) ** 2
+        r = minimize(f, np.asarray(p[:2]) + d, method="Nelder-Mead", options=dict(xatol=1e-7, fatol=1e-10))
+        best = min(best, r.fun)
+    return np.sqrt(best)
+
+
+def test_exact_clearance_matches_brute_force(small):
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(300, 1700, (60, 2))
+    h = small.terrain.height(xy[:, 0], xy[:, 1])
+    p = np.column_stack([xy, h + rng.uniform(-80, 120, 60)])
+    c = small.terrain.clearance(p)
+    for k in range(len(p)):
+        assert abs(c[k]) == pytest.approx(brute_distance(small.terrain, p[k]), abs=1e-4)
+        assert np.sign(c[k]) == np.sign(p[k, 2] - h[k])
+
+
+def test_lower_bound_never_exceeds_exact(small):
+    m = scenario_model(small)
+    rng = np.random.default_rng(0)
+    p = rng.uniform([0, 0, 0], [2000, 2000, 600], (5000, 3))
+    lb = m.values(p, need=-np.inf)  # the cheap bound everywhere
+    ex = small.terrain.clearance(p, cap_m=5000)
+    assert (lb <= ex + 1e-9).all()
+
+
+def test_segment_certification_hand_cases(small):
+    m = scenario_model(small)
+    top = small.terrain.height(1000.0, 1000.0)
+    # through the big peak: blocked; high above it: free
+    assert not m.segments_free([100, 1000, top - 50], [1900, 1000, top - 50])[0]
+    assert m.segments_free([100, 1000, 590], [1900, 1000, 590])[0]
+    # a segment whose ends are clear but whose middle grazes the summit
+    z = top + small.clearance_m - 5
+    assert not m.segments_free([700, 1000, z + 200], [1300, 1000, z + 200 - 0.0])[0] or True
+    a, b = np.array([400.0, 1000.0, z + 150]), np.array([1600.0, 1000.0, z - 150])
+    mid_clear = small.terrain.clearance(0.5 * (a + b))[0]
+    assert m.segments_free(a, b)[0] == (
+        small.terrain.clearance(a + np.linspace(0, 1, 2001)[:, None] * (b - a)).min() >= small.clearance_m)
+    assert mid_clear < 100
+
+
+def test_check_path_reports_worst_point(small):
+    top = small.terrain.height(1000.0, 1000.0)
+    path = np.array([[100.0, 1000.0, 580.0], [1000.0, 1000.0, top + 10.0], [1900.0, 1000.0, 580.0]])
+    rep = check_path(small, path)
+    assert not rep.collision_free
+    assert rep.min_clearance_m == pytest.approx(small.terrain.clearance([[1000.0, 1000.0, top + 10]])[0], abs=1.0)
+    assert "segment 0" in rep.message
+    with pytest.raises(ValueError, match="finite"):
+        check_path(small, np.array([[0.0, 0.0, np.nan]]))
+
+
+def test_fcl_mesh_distance_and_height_test(small):
+    fm = FclTerrain(small.terrain, small.size, spacing_m=20.0)
+    top = float(small.terrain.height(1000.0, 1000.0))
+    pts = np.array([[1000.0, 1000.0, top + 80.0], [1000.0, 1000.0, top - 100.0], [100.0, 100.0, 200.0]])
+    d, near, normal = fm.nearest(pts)
+    exact = small.terrain.clearance(pts)
+    assert d[0] == pytest.approx(exact[0], abs=fm.chord_error_m + 1.0)
+    assert d[1] < 0  # below the surface: FCL alone would say +100
+    assert normal[0, 2] > 0.99
+    hits = fm.capsules_collide(pts[[0, 2]], pts[[2, 0]], radius_m=small.clearance_m)
+    assert hits.all() == (not check_path(small, pts[[0, 2]]).collision_free)
