@@ -1,10 +1,20 @@
 """A* on a :class:`~acoplan.grid.SearchGraph`, compiled.
 
 The start and the goal are virtual nodes N and N+1 joined to the grid by the
-graph's certified link segments. The heuristic is the Euclidean distance to
-the goal: admissible and consistent on any graph whose edge costs are
-Euclidean lengths, so the first time the goal is popped its cost is optimal on
-the graph (tested against scipy.sparse.csgraph). Ties in f are broken towards
+graph's certified link segments. Heuristics (both admissible and consistent,
+so the first time the goal is popped its cost is optimal on the graph; tested
+against scipy.sparse.csgraph):
+
+* ``euclid``: the Euclidean distance to the goal; valid on any graph whose
+  edge costs are Euclidean lengths (the layered graph, anisotropic cells).
+* ``octile``: on the 26-grid with cubic cells, the 3D octile norm of
+  goal - n (with |a| >= |b| >= |c| in cells: (a-b) + sqrt2 (b-c) + sqrt3 c),
+  the exact obstacle-free grid distance. Every grid move costs exactly its
+  octile norm, so h(n) - h(n') <= cost(n, n') (consistency); the last link to
+  the goal is a straight segment that can be shorter than its octile norm, so
+  the heuristic is lowered by kappa = max over goal links of
+  (octile - Euclidean) of that link, which keeps it admissible and the sink
+  edge consistent. It is much tighter than the Euclidean distance on a grid. Ties in f are broken towards
 larger g (deeper nodes), which expands far fewer nodes on open terrain
 without affecting optimality.
 
@@ -74,9 +84,33 @@ def _pop(hf, hg, hn, size):
     return f, g, n, size
 
 
+@njit(cache=True, inline="always")
+def _octile(dx, dy, dz):
+    a = abs(dx)
+    b = abs(dy)
+    c = abs(dz)
+    if a < b:
+        a, b = b, a
+    if b < c:
+        b, c = c, b
+    if a < b:
+        a, b = b, a
+    return (a - b) + 1.4142135623730951 * (b - c) + 1.7320508075688772 * c
+
+
+@njit(cache=True, inline="always")
+def _heuristic(i, j, k, cell, goal, octile, kappa):
+    dx = i * cell[0] - goal[0]
+    dy = j * cell[1] - goal[1]
+    dz = k * cell[2] - goal[2]
+    if octile:
+        return max(0.0, cell[0] * _octile(dx / cell[0], dy / cell[0], dz / cell[0]) - kappa)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 @njit(cache=True)
 def _astar_kernel(edge_ok, offsets, dir_len, shape, cell, start_nodes, start_cost, goal_nodes, goal_cost,
-                  goal, weight):
+                  goal, weight, octile, kappa):
     n = edge_ok.shape[0]
     nm = edge_ok.shape[1]
     ny = shape[1]
@@ -98,14 +132,12 @@ def _astar_kernel(edge_ok, offsets, dir_len, shape, cell, start_nodes, start_cos
         if start_cost[t] < gval[s]:
             gval[s] = start_cost[t]
             parent[s] = -2  # reached from the start
-    for s in range(n):
-        pass
     for t in range(start_nodes.shape[0]):
         s = start_nodes[t]
         i = s // (ny * nz)
         j = (s // nz) % ny
         k = s % nz
-        h = math.sqrt((i * cell[0] - goal[0]) ** 2 + (j * cell[1] - goal[1]) ** 2 + (k * cell[2] - goal[2]) ** 2)
+        h = _heuristic(i, j, k, cell, goal, octile, kappa)
         if size >= cap:
             cap *= 2
             hf = np.concatenate((hf, np.empty(cap - hf.shape[0])))
@@ -145,8 +177,7 @@ def _astar_kernel(edge_ok, offsets, dir_len, shape, cell, start_nodes, start_cos
                 i = v // (ny * nz)
                 j = (v // nz) % ny
                 k = v % nz
-                h = math.sqrt((i * cell[0] - goal[0]) ** 2 + (j * cell[1] - goal[1]) ** 2
-                              + (k * cell[2] - goal[2]) ** 2)
+                h = _heuristic(i, j, k, cell, goal, octile, kappa)
                 if size + 1 >= cap:
                     cap *= 2
                     hf = np.concatenate((hf, np.empty(cap - hf.shape[0])))
@@ -169,18 +200,33 @@ def _astar_kernel(edge_ok, offsets, dir_len, shape, cell, start_nodes, start_cos
     return nodes, gval[sink], expanded
 
 
-def astar_nodes(graph, weight: float = 1.0) -> tuple[np.ndarray, float, int]:
+def astar_nodes(graph, weight: float = 1.0, heuristic: str = "auto") -> tuple[np.ndarray, float, int]:
     """Shortest start->goal route on ``graph``.
 
     Returns (interior nodes, cost in metres, nodes expanded); cost is inf and
     nodes empty when the goal cannot be reached. ``weight`` > 1 gives weighted
-    A* (fast, at most ``weight`` times the optimum); the default keeps it optimal.
+    A* (fast, at most ``weight`` times the optimum); the default keeps it
+    optimal. ``heuristic`` is "euclid", "octile" (26-grid with cubic cells
+    only) or "auto" (octile where valid).
     """
     if weight < 1.0:
         raise ValueError(f"A* weight must be >= 1 (got {weight}); below 1 it is still optimal but slower")
+    cell = np.asarray(graph.grid.cell_m, dtype=np.float64)
+    octile_ok = graph.kind == "grid26" and bool(np.allclose(cell, cell[0]))
+    if heuristic not in ("auto", "euclid", "octile"):
+        raise ValueError(f"unknown heuristic {heuristic!r} (use 'auto', 'euclid' or 'octile')")
+    if heuristic == "octile" and not octile_ok:
+        raise ValueError("the octile heuristic needs the 26-grid with cubic cells")
+    use_octile = octile_ok and heuristic != "euclid"
+    kappa = 0.0
+    if use_octile and len(graph.goal_nodes):
+        link = graph.goal - graph.grid.positions(graph.goal_nodes)
+        a = np.sort(np.abs(link) / cell[0], axis=1)[:, ::-1]
+        octn = cell[0] * ((a[:, 0] - a[:, 1]) + np.sqrt(2) * (a[:, 1] - a[:, 2]) + np.sqrt(3) * a[:, 2])
+        kappa = float(max(0.0, (octn - np.linalg.norm(link, axis=1)).max())) * (1 + 1e-12) + 1e-9
     shape = np.asarray(graph.grid.shape, dtype=np.int64)
     return _astar_kernel(graph.edge_ok, graph.offsets, graph.dir_len_m.astype(np.float64), shape,
                          np.asarray(graph.grid.cell_m, dtype=np.float64), graph.start_nodes.astype(np.int64),
                          graph.start_cost_m.astype(np.float64), graph.goal_nodes.astype(np.int64),
                          graph.goal_cost_m.astype(np.float64), np.asarray(graph.goal, dtype=np.float64),
-                         float(weight))
+                         float(weight), use_octile, kappa)

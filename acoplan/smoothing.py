@@ -1,0 +1,204 @@
+"""The paper's smoothing step: a C2 cubic spline through the discrete path nodes.
+
+Each axis is interpolated separately by :class:`scipy.interpolate.CubicSpline`
+over a common curve parameter ``s``:
+
+* ``"chord"`` (default): ``s`` is the cumulative chord length, so ``s`` is
+  roughly arc length and the spline's speed ``|r'(s)|`` stays near 1;
+* ``"centripetal"``: increments are ``sqrt(chord)`` (less overshoot at sharp
+  corners between long and short segments);
+* ``"uniform"``: increments are 1 (a node index), used by :mod:`trajopt`,
+  where the waypoint spacing is kept nearly even by the optimiser.
+
+Consecutive duplicate nodes (zero chord, which would make the knot sequence
+non-increasing) are removed first with :func:`acoplan.metrics.dedupe`; the
+first and last node are kept exactly. Collinear nodes need no special case:
+with chord parametrisation each coordinate is then an affine function of
+``s`` and the spline reproduces the straight line exactly (curvature 0).
+
+A spline does not stay inside the corridor the polyline was checked in: it
+can overshoot and cut into a mountain the polyline avoided. With a scenario,
+:func:`spline_path` runs the certified :func:`acoplan.check_path` on the dense
+samples and reports the verdict (``collision_free``, ``min_clearance_m``,
+``message``); it never alters the spline to hide a violation.
+
+This module does not use Drake and must not import :mod:`trajopt`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .collision import PathCheck, check_path
+from .metrics import dedupe
+
+__all__ = ["SplineResult", "spline_path", "spline_knots", "sample_spline", "spline_curvature"]
+
+Parametrization = Literal["chord", "centripetal", "uniform"]
+
+
+@dataclass(frozen=True, eq=False)
+class SplineResult:
+    """A smoothing spline and its dense samples.
+
+    Attributes
+    ----------
+    samples_m : (K, 3) array
+        Points on the spline, consecutive ones at most ``spacing_m`` apart
+        (chord distance), including every node exactly and both endpoints.
+    params : (K,) array
+        Curve parameter of each sample.
+    knots : (N,) array
+        Curve parameter of each (deduplicated) node.
+    nodes_m : (N, 3) array
+        The deduplicated nodes the spline interpolates.
+    spline : CubicSpline
+        Vector-valued callable, ``spline(s) -> (..., 3)``; ``spline(s, 1)`` and
+        ``spline(s, 2)`` give derivatives.
+    curvature_per_m : (K,) array
+        Analytic curvature |r' x r''| / |r'|^3 at each sample.
+    max_curvature_per_m : float
+        Maximum of ``curvature_per_m`` (a dense-sample estimate of the true max).
+    length_m : float
+        Length of the dense sample polyline (a lower bound of the arc length,
+        within ~spacing^2 * kappa^2 / 24 relative).
+    parametrization, bc_type : str
+    check : PathCheck or None
+        :func:`acoplan.check_path` of ``samples_m`` when a scenario was given.
+    """
+
+    samples_m: np.ndarray
+    params: np.ndarray
+    knots: np.ndarray
+    nodes_m: np.ndarray
+    spline: CubicSpline
+    curvature_per_m: np.ndarray
+    max_curvature_per_m: float
+    length_m: float
+    parametrization: str
+    bc_type: str
+    check: PathCheck | None = None
+
+    @property
+    def collision_free(self) -> bool | None:
+        """The certified verdict on the samples, or None when no scenario was given."""
+        return None if self.check is None else self.check.collision_free
+
+    @property
+    def min_clearance_m(self) -> float | None:
+        return None if self.check is None else self.check.min_clearance_m
+
+    @property
+    def message(self) -> str:
+        if self.check is None:
+            return "not checked (no scenario given)"
+        if self.check.collision_free:
+            return f"spline collision-free, min clearance {self.check.min_clearance_m:.1f} m"
+        return "spline is NOT collision-free: " + self.check.message
+
+
+def spline_knots(nodes: np.ndarray, parametrization: str = "chord") -> np.ndarray:
+    """Curve parameter of each node (strictly increasing for deduplicated nodes)."""
+    chord = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    if parametrization == "chord":
+        inc = chord
+    elif parametrization == "centripetal":
+        inc = np.sqrt(chord)
+    elif parametrization == "uniform":
+        inc = np.ones_like(chord)
+    else:
+        raise ValueError(f"unknown parametrization {parametrization!r} (use 'chord', 'centripetal' or 'uniform')")
+    return np.concatenate([[0.0], np.cumsum(inc)])
+
+
+def spline_curvature(spline: CubicSpline, s: np.ndarray) -> np.ndarray:
+    """Analytic curvature |r' x r''| / |r'|^3 at parameters ``s`` (0 where r' = 0)."""
+    d1 = spline(s, 1)
+    d2 = spline(s, 2)
+    num = np.linalg.norm(np.cross(d1, d2), axis=-1)
+    den = np.linalg.norm(d1, axis=-1) ** 3
+    return np.divide(num, den, out=np.zeros_like(num), where=den > 1e-300)
+
+
+def sample_spline(spline: CubicSpline, knots: np.ndarray, nodes: np.ndarray, spacing_m: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters and points with consecutive chord distance <= ``spacing_m``.
+
+    Every knot is a sample (the node itself, bit-exact). Each knot interval is
+    cut into pieces from an upper estimate of its arc length (speed sampled
+    on a fine grid); any gap still above ``spacing_m`` is then bisected, so the
+    bound holds exactly on the returned points.
+    """
+    if not (np.isfinite(spacing_m) and spacing_m > 0):
+        raise ValueError(f"spacing_m must be a positive finite number, got {spacing_m!r}")
+    h = np.diff(knots)
+    nseg = len(h)
+    # speed on a fine grid per interval (17 points) -> a generous arc-length estimate
+    tt = np.linspace(0.0, 1.0, 17)
+    sf = knots[:-1, None] + h[:, None] * tt[None, :]
+    speed = np.linalg.norm(spline(sf.ravel(), 1), axis=-1).reshape(nseg, -1)
+    est = speed.max(axis=1) * h * 1.05
+    npieces = np.maximum(np.ceil(est / spacing_m).astype(np.int64), 1)
+    seg = np.repeat(np.arange(nseg), npieces)
+    starts = np.cumsum(npieces) - npieces
+    k = np.arange(seg.size) - np.repeat(starts, npieces)
+    s = np.concatenate([knots[seg] + h[seg] * (k / npieces[seg]), knots[-1:]])
+    for _ in range(30):
+        pts = spline(s)
+        gap = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        bad = np.flatnonzero(gap > spacing_m)
+        if bad.size == 0:
+            break
+        s = np.sort(np.concatenate([s, 0.5 * (s[bad] + s[bad + 1])]))
+    pts = spline(s)
+    # nodes exactly (the spline reproduces them only to round-off)
+    idx = np.searchsorted(s, knots)
+    pts[idx] = nodes
+    return s, pts
+
+
+def spline_path(path, parametrization: Parametrization = "chord", bc_type: str = "not-a-knot",
+                spacing_m: float = 5.0, scenario=None) -> SplineResult:
+    """Interpolate a discrete path by a C2 cubic spline and sample it densely.
+
+    Parameters
+    ----------
+    path : array_like, shape (N, 3)
+        Path nodes in metres (N >= 2 after removing consecutive duplicates).
+    parametrization : "chord" | "centripetal" | "uniform"
+        Knot spacing (see the module docstring).
+    bc_type : "not-a-knot" | "natural"
+        End conditions of :class:`~scipy.interpolate.CubicSpline`. With two
+        nodes both give the straight segment; with three, "not-a-knot" gives
+        the parabola through them.
+    spacing_m : float
+        Maximum chord distance between consecutive samples.
+    scenario : Scenario, optional
+        If given, the samples are checked with :func:`acoplan.check_path`
+        (certified along every sample segment) and the result is stored in
+        ``check``. A spline that cuts into the terrain is reported there
+        (``collision_free`` False and a message naming where), never hidden.
+
+    Raises
+    ------
+    ValueError
+        For a malformed path or one with fewer than two distinct nodes.
+    """
+    if bc_type not in ("not-a-knot", "natural"):
+        raise ValueError(f"bc_type must be 'not-a-knot' or 'natural', got {bc_type!r}")
+    nodes = dedupe(path)
+    if len(nodes) < 2:
+        raise ValueError("a spline needs at least two distinct nodes")
+    knots = spline_knots(nodes, parametrization)
+    spline = CubicSpline(knots, nodes, axis=0, bc_type=bc_type)
+    s, pts = sample_spline(spline, knots, nodes, spacing_m)
+    kappa = spline_curvature(spline, s)
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    chk = check_path(scenario, pts) if scenario is not None else None
+    return SplineResult(samples_m=pts, params=s, knots=knots, nodes_m=nodes, spline=spline,
+                        curvature_per_m=kappa, max_curvature_per_m=float(kappa.max()) if kappa.size else 0.0,
+                        length_m=length, parametrization=parametrization, bc_type=bc_type, check=chk)
