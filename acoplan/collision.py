@@ -46,12 +46,16 @@ def _lower_bound_one(base, peaks, px, py, pz, gx0, gy0, gdx, gloc, reach, gglob,
         return gap
     ix = int(round((px - gx0) / gdx))
     iy = int(round((py - gy0) / gdx))
-    ix = min(max(ix, 0), gloc.shape[0] - 1)
-    iy = min(max(iy, 0), gloc.shape[1] - 1)
-    g = gloc[ix, iy]
-    lb_local = min(reach, gap / math.sqrt(1.0 + g * g))
-    lb_global = min(margin, gap / math.sqrt(1.0 + gglob * gglob))
-    return max(lb_local, lb_global)
+    ix = min(max(ix, 0), gloc.shape[1] - 1)
+    iy = min(max(iy, 0), gloc.shape[2] - 1)
+    best = min(margin, gap / math.sqrt(1.0 + gglob * gglob))
+    # one cone bound per radius: a small radius sees only the nearby slope
+    for r in range(reach.shape[0]):
+        g = gloc[r, ix, iy]
+        lb = min(reach[r], gap / math.sqrt(1.0 + g * g))
+        if lb > best:
+            best = lb
+    return best
 
 
 @njit(cache=True)
@@ -73,8 +77,8 @@ def _value_one(base, peaks, px, py, pz, need, gx0, gy0, gdx, gloc, reach, gglob,
 def _node_values(base, peaks, points, need, gx0, gy0, gdx, gloc, reach, gglob, margin, cap):
     n = points.shape[0]
     out = np.empty(n)
-    ex = np.empty((7, peaks.shape[0]))
-    ey = np.empty((7, peaks.shape[0]))
+    ex = np.empty((5, peaks.shape[0]))
+    ey = np.empty((5, peaks.shape[0]))
     for k in range(n):
         out[k] = _value_one(base, peaks, points[k, 0], points[k, 1], points[k, 2], need,
                             gx0, gy0, gdx, gloc, reach, gglob, margin, ex, ey, cap)
@@ -82,24 +86,24 @@ def _node_values(base, peaks, points, need, gx0, gy0, gdx, gloc, reach, gglob, m
 
 
 @njit(cache=True)
-def _certify_kernel(base, peaks, a, b, va, vb, clearance, resolution,
+def _certify_kernel(base, peaks, a, b, va, vb, exact_ends, clearance, resolution,
                     gx0, gy0, gdx, gloc, reach, gglob, margin, cap):
     """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free?"""
     ne = a.shape[0]
     ok = np.zeros(ne, dtype=np.bool_)
-    ex = np.empty((7, peaks.shape[0]))
-    ey = np.empty((7, peaks.shape[0]))
+    ex = np.empty((5, peaks.shape[0]))
+    ey = np.empty((5, peaks.shape[0]))
     # explicit stack of sub-segments: start point, end point, their values
     st = np.empty((128, 8))
     for e in range(ne):
         length = math.sqrt((b[e, 0] - a[e, 0]) ** 2 + (b[e, 1] - a[e, 1]) ** 2 + (b[e, 2] - a[e, 2]) ** 2)
         need = clearance + 0.5 * length
         wa = va[e]
-        if wa < need:
+        if wa < need and not exact_ends:
             wa = _value_one(base, peaks, a[e, 0], a[e, 1], a[e, 2], need, gx0, gy0, gdx, gloc, reach,
                             gglob, margin, ex, ey, cap)
         wb = vb[e]
-        if wb < need:
+        if wb < need and not exact_ends:
             wb = _value_one(base, peaks, b[e, 0], b[e, 1], b[e, 2], need, gx0, gy0, gdx, gloc, reach,
                             gglob, margin, ex, ey, cap)
         if wa < clearance or wb < clearance:
@@ -171,9 +175,11 @@ class ClearanceModel:
     clearance_m : float
         Required Euclidean distance to the surface.
     reach_m : float, optional
-        Radius of the local slope bound. Bounds up to this value are cheap;
-        larger ones fall back to the (looser) global slope. Default: the
+        Largest radius of the local slope bounds. Bounds up to this value are
+        cheap; larger ones fall back to the (looser) global slope. Default: the
         clearance plus 300 m, enough to certify grid edges from their ends.
+        Smaller radii (clearance + 25 m, + 100 m) are kept too, since the slope
+        near a point is usually gentler than the steepest slope farther out.
     resolution_m : float
         Bisection stops below this segment length (a piece still uncertified
         there counts as blocked).
@@ -187,6 +193,8 @@ class ClearanceModel:
         self.reach_m = float(reach_m if reach_m is not None else clearance_m + 300.0)
         self.resolution_m = float(resolution_m)
         self.margin_m = 2.0 * self.reach_m
+        c = self.clearance_m
+        self._reaches = np.array(sorted({min(c + 25.0, self.reach_m), min(c + 100.0, self.reach_m), self.reach_m}))
         # The slope raster: spacing small against the cells and peaks, bounded in count.
         span = float(max(self.extent[0], self.extent[1])) + 2 * self.margin_m
         smin = float(terrain.peaks[:, 3:5].min()) if len(terrain.peaks) else 1e9
@@ -202,7 +210,7 @@ class ClearanceModel:
         self._gx0 = float(xs[0])
         self._gy0 = float(ys[0])
         if len(t.peaks) == 0:
-            self._gloc = np.zeros((len(xs), len(ys)))
+            self._gloc = np.zeros((len(self._reaches), len(xs), len(ys)))
             self._gglob = 0.0
             return
         p = t.peaks
@@ -230,13 +238,16 @@ class ClearanceModel:
         rad = d / math.sqrt(2.0)
         # |grad h| anywhere within rad of a raster node, rigorously
         upper = slope + rad * (hess + rad * t3)
-        half = int(math.ceil((self.reach_m + 2 * d) / d))
-        self._gloc = np.ascontiguousarray(maximum_filter(upper, size=2 * half + 1, mode="nearest"))
+        layers = []
+        for r in self._reaches:
+            half = int(math.ceil((r + 2 * d) / d))
+            layers.append(maximum_filter(upper, size=2 * half + 1, mode="nearest"))
+        self._gloc = np.ascontiguousarray(np.stack(layers))
         self._gglob = float(upper.max())
 
     # -- point queries ------------------------------------------------------------
     def _args(self):
-        return (self._gx0, self._gy0, self.raster_m, self._gloc, self.reach_m, self._gglob, self.margin_m)
+        return (self._gx0, self._gy0, self.raster_m, self._gloc, self._reaches, self._gglob, self.margin_m)
 
     def values(self, points, need: float | None = None) -> np.ndarray:
         """Certified lower bounds of clearance, exact wherever the cheap bound is below ``need``.
@@ -249,14 +260,27 @@ class ClearanceModel:
         t = self.terrain
         return _node_values(t.base_m, t.peaks, p, need, *self._args(), max(4 * self.reach_m, 1.0))
 
+    def column_lower_bounds(self, xs, ys, gap) -> np.ndarray:
+        """The cheap certified bound for grid columns xs x ys and vertical gaps (nx, ny, nz)."""
+        ix = np.clip(np.rint((np.asarray(xs) - self._gx0) / self.raster_m).astype(int), 0, self._gloc.shape[1] - 1)
+        iy = np.clip(np.rint((np.asarray(ys) - self._gy0) / self.raster_m).astype(int), 0, self._gloc.shape[2] - 1)
+        with np.errstate(invalid="ignore"):
+            best = np.minimum(self.margin_m, gap / math.sqrt(1 + self._gglob**2))
+            for r, reach in enumerate(self._reaches):
+                g = self._gloc[r][np.ix_(ix, iy)][:, :, None]
+                best = np.maximum(best, np.minimum(reach, gap / np.sqrt(1 + g * g)))
+        return np.where(gap <= 0, gap, best)
+
     def points_free(self, points) -> np.ndarray:
         return self.values(points) >= self.clearance_m
 
     # -- segment queries ----------------------------------------------------------
-    def segments_free(self, a, b, va=None, vb=None) -> np.ndarray:
+    def segments_free(self, a, b, va=None, vb=None, exact_ends: bool = False) -> np.ndarray:
         """Is each segment a[i] -> b[i] free? Certified (see module docstring).
 
-        ``va``/``vb`` may carry known lower bounds of the endpoint clearances.
+        ``va``/``vb`` may carry known lower bounds of the endpoint clearances;
+        ``exact_ends`` says they are as good as they get (exact where it
+        matters), so they are not recomputed.
         """
         a = np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, 3))
         b = np.ascontiguousarray(np.asarray(b, dtype=np.float64).reshape(-1, 3))
@@ -265,7 +289,8 @@ class ClearanceModel:
         va = np.full(len(a), -np.inf) if va is None else np.ascontiguousarray(va, dtype=np.float64)
         vb = np.full(len(b), -np.inf) if vb is None else np.ascontiguousarray(vb, dtype=np.float64)
         t = self.terrain
-        return _certify_kernel(t.base_m, t.peaks, a, b, va, vb, self.clearance_m, self.resolution_m,
+        return _certify_kernel(t.base_m, t.peaks, a, b, va, vb, bool(exact_ends), self.clearance_m,
+                               self.resolution_m,
                                *self._args(), max(4 * self.reach_m, 1.0))
 
     def path_free(self, path) -> np.ndarray:

@@ -98,14 +98,10 @@ def build_grid(scenario, model: ClearanceModel | None = None) -> Grid:
     # The cheap certified bound first, with the column's local slope; the exact
     # clearance only in the thin band near the surface where the bound is not
     # enough to certify the node and its edges.
-    ix = np.clip(np.rint((xs - model._gx0) / model.raster_m).astype(int), 0, model._gloc.shape[0] - 1)
-    iy = np.clip(np.rint((ys - model._gy0) / model.raster_m).astype(int), 0, model._gloc.shape[1] - 1)
-    g = model._gloc[np.ix_(ix, iy)][:, :, None]
-    with np.errstate(invalid="ignore"):
-        lb_local = np.minimum(model.reach_m, gap / np.sqrt(1 + g * g))
-        lb_glob = np.minimum(model.margin_m, gap / math.sqrt(1 + model._gglob**2))
-    value = np.where(gap <= 0, gap, np.maximum(lb_local, lb_glob))
-    need = scenario.clearance_m + 0.5 * float(np.linalg.norm(cell)) * 3.0
+    value = model.column_lower_bounds(xs, ys, gap)
+    # enough for an edge of up to 3 cells (the layered graph, k = 2) to be
+    # certified from its two ends at once
+    need = scenario.clearance_m + 0.5 * float(np.linalg.norm(cell)) * math.sqrt(3.0)
     band = (value < need) & (gap > 0)
     if band.any():
         bi = np.flatnonzero(band.ravel())
@@ -226,7 +222,7 @@ def _edge_mask(grid: Grid, directions: np.ndarray, source_mask: np.ndarray | Non
             b = (ijk + off) * cell
             va = val[src][loc]
             vb = val[dst][loc]
-            res = grid.model.segments_free(a, b, va, vb)
+            res = grid.model.segments_free(a, b, va, vb, exact_ends=True)
             sure[loc] = res
         full = np.zeros(grid.shape, dtype=bool)
         full[src] = sure

@@ -63,9 +63,24 @@ def _height_derivs_one(base, peaks, x, y):
     return h, hx, hy, hxx, hxy, hyy
 
 
+# A peak whose normalised distance from the search disc exceeds this adds less
+# than h * exp(-30) ~ 1e-13 h to any height there: dropped from the search.
+_PRUNE2 = 30.0
+
+
 @njit(cache=True)
-def _surface_distance(base, peaks, px, py, pz, radius, n_stencil, ex, ey):
+def _surface_distance(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey):
     """Distance from (px, py, pz) to the surface, searching horizontally within radius."""
+    # keep only the peaks that matter on the search disc (and Newton's reach of it)
+    keep = np.empty(all_peaks.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(all_peaks.shape[0]):
+        dx = max(0.0, abs(px - all_peaks[i, 0]) - 2.0 * radius) / all_peaks[i, 3]
+        dy = max(0.0, abs(py - all_peaks[i, 1]) - 2.0 * radius) / all_peaks[i, 4]
+        if dx * dx + dy * dy < _PRUNE2:
+            keep[m] = i
+            m += 1
+    peaks = all_peaks[keep[:m]]
     best = np.inf
     bu = px
     bv = py
@@ -130,6 +145,7 @@ def _surface_distance(base, peaks, px, py, pz, radius, n_stencil, ex, ey):
                 improved = True
                 break
             step *= 0.5
+        # stop once the step is below 0.1 mm or descent stalls
         if not improved or (du * du + dv * dv) * step * step < 1e-8:
             break
     return math.sqrt(f)
@@ -273,7 +289,7 @@ class Terrain:
         roughly ``cap_m``. Negative below the surface.
         """
         p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-        return _clearance_kernel(self.base_m, self.peaks, p, float(cap_m), 7)
+        return _clearance_kernel(self.base_m, self.peaks, p, float(cap_m), 5)
 
     def heights_at(self, xy) -> np.ndarray:
         """height at each row of an (N, 2) array (compiled)."""
