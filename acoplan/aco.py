@@ -27,7 +27,7 @@ Eq.      formula                                                                
 5        D = |node_a - node_{a+1}|  (cells)                                          ``_fill_node``
 6        Q = |node_E - node_{a+1}|  (cells)                                          ``_fill_node``
 7        chi = omega / (theta + (1/n) sum_{u in w(i)} theta_iu)                      :func:`angle_factor`
-8        theta = arccos(P_aE . P_{a+1}E / (|P_aE| |P_{a+1}E|))                       :func:`spatial_angle`
+8        theta = arccos(P_aE . P_{a+1}E / (|P_aE| |P_{a+1}E|))  (``theta_mode``)     :func:`spatial_angle`
 9        omega = omega0 + (1 - omega0) g / f                                         :func:`omega_coefficient`
 10       tau = (1 - varsigma) tau + varsigma tau0   (local, after each move)         :func:`local_update`, kernel
 11       tau = (1 - rho) tau + rho dtau             (global, after all ants)         :func:`global_update`, kernel
@@ -88,9 +88,31 @@ Choices the paper does not make (all are :class:`ACOConfig` fields)
   ants' choices. The kernel therefore leaves it out of the log-weights (it
   would add the same constant to each); :func:`omega_coefficient` and
   :func:`heuristic_eta` give eta's value with it.
-* **Theta (Eq.8)** is evaluated as atan2(|u x v|, u . v), identical to the
-  printed arccos form but accurate near 0; the mean in Eq.7 runs over the
-  node's candidates w(i) with edge_ok true; theta = 0 if a vector vanishes.
+* **Theta (Eq.8): which angle** (``theta_mode``). The prose says theta is
+  "the spatial angle between the current node, next node, and goal" without
+  naming the vertex; Eq.8 as printed puts it at the goal E, between
+  P_aE = E - a and P_{a+1}E = E - (a+1). ``"printed"`` is that formula;
+  ``"heading"`` puts the vertex at the current node a: the angle between the
+  step a -> a+1 and the goal direction a -> E (0 straight at the goal, pi
+  straight away; the printed reading gives 0 for both). ``"auto"`` (default)
+  is printed on the layered graph - the paper's graph, where every step
+  advances one plane, so "straight away" cannot happen and the printed form
+  ranks the lateral choices - and heading on the 26-grid, where the printed
+  form does not work (see "26-grid mode"). Either is evaluated as
+  atan2(|u x v|, u . v), identical to the arccos form but accurate near 0;
+  the mean in Eq.7 runs over the node's candidates w(i) with edge_ok true;
+  theta = 0 if a vector vanishes. The start step uses the same reading with
+  a = the start point. On the layered graph (5 seeds, 30 ants x 100
+  iterations, median length / astar-layered; simple 14290.8 m, complex
+  14359.2 m) heading instead of printed gives: aco-proposed 1.117 -> 1.116
+  (simple), 1.154 -> 1.141 (complex); aco-heuristic 1.076 -> 1.038,
+  1.124 -> 1.079; aco-heuristic-evaporation 1.110 -> 1.122, 1.155 -> 1.140.
+  Every ant finishes in both readings; the optimal iteration moves little
+  (aco-proposed median 86 -> 97 simple, 92 -> 92 complex;
+  aco-heuristic 62 -> 83, 87 -> 94; aco-heuristic-evaporation 12 -> 22,
+  12 -> 13). So heading helps aco-heuristic by 4-5 %, the other two stay
+  within their seed spread; printed stays the default there because it is
+  what the paper prints.
 * **S (feasibility, Eq.4)**: 1 when the edge to the candidate is certified
   free (``edge_ok``) *and* the goal can still be reached from the candidate
   on the graph (``prune_dead_ends=True``, the default: a reverse search from
@@ -112,12 +134,47 @@ Choices the paper does not make (all are :class:`ACOConfig` fields)
   returned at once (status success), as ``astar-layered`` does.
 * **26-grid mode** (``graph="grid26"``): each ant keeps a visited set (no node
   twice) and stops after ``max_steps`` moves (default 4 x the Chebyshev
-  distance in cells + 20); g/f for omega is the progress fraction above. The
-  paper's heuristic was made for the layered graph and hardly rewards progress
-  here: theta (Eq.8) is 0 for a step straight *away* from the goal just as for
-  one straight towards it, and Q changes by ~1% per step far from the goal, so
-  the ants diffuse. It works on small grids; on the 101 x 101 x 21 scenarios
-  no ant reaches the goal within the default max_steps.
+  distance in cells + 20, 396 on the bundled scenarios); g/f for omega is the
+  progress fraction above. The paper's heuristic was made for the layered
+  graph. With theta as printed it hardly rewards progress here: theta is 0
+  for a step straight *away* from the goal just as for one straight towards
+  it, and Q changes by ~1 % per step far from the goal, so the ants diffuse:
+  on simple and complex not one ant in 15000 (5 seeds x 3000) reaches the
+  goal, for every variant, ~99 % of them running out of steps. Hence
+  ``theta_mode="auto"`` = heading here. Measured on simple / complex (5
+  seeds, 30 ants x 100 iterations; A* on the 26-grid 14331.1 / 14346.1 m;
+  time per run on a shared 2-core machine, A* 0.01-0.09 s):
+
+  ==========================  ===============  =================  ===========  ===========
+  theta_mode = heading        ants finished    median length      x A*         time/run
+  ==========================  ===============  =================  ===========  ===========
+  aco-proposed                85.0 / 46.8 %    22943 / 23675 m    1.60 / 1.65  1.0 / 1.0 s
+  aco-heuristic               99.1 / 93.9 %    21443 / 23765 m    1.50 / 1.66  0.6 / 0.9 s
+  aco-heuristic-evaporation   87.4 / 43.7 %    21414 / 23070 m    1.49 / 1.61  1.0 / 1.0 s
+  ==========================  ===============  =================  ===========  ===========
+
+  (printed: 0 % finished, infeasible, 0.6-1.5 s per run). Every run
+  succeeds, but the paths are 1.5-1.65 x A*'s and still improving at
+  iteration 100 (optimal iterations 35-100). The reason is Eq.4 itself on
+  this graph: chi's denominator theta + mean(theta) has mean(theta) ~ pi/2
+  over 26 directions, so chi spans only a factor ~3 from the best to the
+  worst direction, and 1/D^beta favours the axis steps (D = 1) over the
+  diagonals (sqrt 2, sqrt 3): the 2D diagonal straight at a diagonal goal
+  weighs about as much as each of the two axis steps 45 degrees off it. The
+  heuristic alone, in free space, costs 3.3 (beta = 2.12, first iteration)
+  to 2.2 (beta = 3.33, last) metres of path per metre of progress, with
+  11-28 % of the steps going backwards; pheromone brings the best ant down
+  to ~1.5-1.65. (Simple, seed 0: the best path has 189 moves, 86 along an
+  axis, 81 2D and 22 3D diagonals.) The dead ends are almost all ants out
+  of steps; Eq.13's evaporation makes them more frequent (aco-heuristic,
+  without it, finishes 94-99 %). ``max_steps`` = 8 x Chebyshev + 20 lifts
+  every variant to ~99 % finished but does not shorten the best paths
+  consistently (aco-proposed 22359 / 25628 m, aco-heuristic-evaporation
+  20080 / 22768 m), so the default is kept. aco-traditional has no theta:
+  its eta = 1/(D Q) is the diffusing case above, and it finds no path on
+  these two scenarios in either mode (0 of 15000). On small grids
+  (21 x 21 x 7, ``tests/conftest.py``'s world) the printed reading lets
+  0.5-12 % of the ants finish, heading 89-99 %.
 
 Implementation
 --------------
@@ -143,7 +200,8 @@ none did), ``finished`` and ``dead_ends`` (they sum to the number of ants).
 ``time_s`` is the colony's time (graph construction is ``graph_time_s``);
 ``info`` has ants, iterations_run, ant_steps (moves made, including the first
 one off the start and those of ants that then died), ant_steps_per_s (of the
-kernel), the config name and its fields, and the dead-end totals.
+kernel), the config name and its fields, the dead-end totals, and theta_mode
+(the reading used: "printed" or "heading", "auto" resolved).
 """
 
 from __future__ import annotations
@@ -162,10 +220,11 @@ __all__ = [
     "ACOConfig", "TRADITIONAL", "HEURISTIC", "HEURISTIC_EVAPORATION", "PROPOSED", "CONFIGS",
     "alpha_schedule", "beta_schedule", "omega_coefficient", "spatial_angle", "angle_factor",
     "heuristic_eta", "normal_rho", "transition_probabilities", "local_update", "global_update",
-    "deposit", "run_aco", "node_log_eta",
+    "deposit", "run_aco", "node_log_eta", "theta_mode_for",
 ]
 
 _SCHEDULES = ("printed", "prose")
+_THETA_MODES = ("auto", "printed", "heading")
 _TRAD_HEURISTICS = ("DQ", "D", "Q")
 # heuristic kinds of the kernel
 _K_IMPROVED, _K_DQ, _K_D, _K_Q = 0, 1, 2, 3
@@ -187,6 +246,10 @@ class ACOConfig:
     improved_heuristic : Eq.4 with the angle factor; else ``traditional_heuristic``
     traditional_heuristic : "DQ" (1/(D Q)), "D" (1/D) or "Q" (1/Q)
     omega0 : Eq.9
+    theta_mode : which angle Eq.7-8's theta is (see the module docstring): "printed"
+        (Eq.8 as printed: at the goal, between P_aE and P_{a+1}E), "heading" (at the
+        current node, between the step a->a+1 and a->E) or "auto" (default: printed
+        on the layered graph, heading on the 26-grid)
     chi_eps : added to chi's denominator (rad)
     dist_min_cells : floor of D and Q (cells)
     normal_evaporation : Eq.13 instead of the constant ``rho_constant``
@@ -215,6 +278,7 @@ class ACOConfig:
     improved_heuristic: bool = True
     traditional_heuristic: str = "DQ"
     omega0: float = 0.25
+    theta_mode: str = "auto"
     chi_eps: float = 1e-6
     dist_min_cells: float = 0.5
     normal_evaporation: bool = True
@@ -261,6 +325,8 @@ class ACOConfig:
                 bad(f, "must be True or False")
         if self.schedule not in _SCHEDULES:
             bad("schedule", f"must be one of {_SCHEDULES}")
+        if self.theta_mode not in _THETA_MODES:
+            bad("theta_mode", f"must be one of {_THETA_MODES}")
         if self.traditional_heuristic not in _TRAD_HEURISTICS:
             bad("traditional_heuristic", f"must be one of {_TRAD_HEURISTICS}")
         for f in ("alpha", "beta"):
@@ -317,14 +383,25 @@ def omega_coefficient(g, f, omega0=0.25):
     return omega0 + (1.0 - omega0) * frac
 
 
-def spatial_angle(p_a, p_next, goal):
-    """Eq.8: the angle between P_aE = goal - p_a and P_{a+1}E = goal - p_next (radians).
+def spatial_angle(p_a, p_next, goal, mode="printed"):
+    """Eq.8's theta (radians) for the step p_a -> p_next towards ``goal``.
 
+    ``mode="printed"``: Eq.8 as printed, the angle at the goal between
+    P_aE = goal - p_a and P_{a+1}E = goal - p_next (0 for a step straight
+    towards the goal and for one straight away from it).
+    ``mode="heading"``: the angle at p_a between the step p_next - p_a and the
+    goal direction goal - p_a (0 straight towards the goal, pi straight away).
     Evaluated as atan2(|u x v|, u . v) (equal to the arccos form, accurate near
     0); 0 when either vector vanishes. Broadcasts over leading axes.
     """
-    u = np.asarray(goal, float) - np.asarray(p_a, float)
-    v = np.asarray(goal, float) - np.asarray(p_next, float)
+    if mode == "printed":
+        u = np.asarray(goal, float) - np.asarray(p_a, float)
+        v = np.asarray(goal, float) - np.asarray(p_next, float)
+    elif mode == "heading":
+        u = np.asarray(goal, float) - np.asarray(p_a, float)
+        v = np.asarray(p_next, float) - np.asarray(p_a, float)
+    else:
+        raise ValueError(f"mode must be 'printed' or 'heading', got {mode!r}")
     u, v = np.broadcast_arrays(u, v)
     cr = np.linalg.norm(np.cross(u, v), axis=-1)
     dot = np.sum(u * v, axis=-1)
@@ -393,8 +470,12 @@ def _atan2_angle(ux, uy, uz, vx, vy, vz):
 
 
 @njit(cache=True)
-def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind, eps, dmin, le, theta_buf):
-    """The static part of log(eta) for every direction out of node n (Eq.4-8 without omega)."""
+def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind, eps, dmin, heading, le, theta_buf):
+    """The static part of log(eta) for every direction out of node n (Eq.4-8 without omega).
+
+    ``heading``: theta is the angle at node n between the step and n->goal
+    (theta_mode "heading"), else Eq.8 as printed (the angle at the goal).
+    """
     ny = shape[1]
     nz = shape[2]
     i = n // (ny * nz)
@@ -423,7 +504,11 @@ def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind
         elif kind == 3:
             le[n, m] = -math.log(Q)
         else:
-            th = _atan2_angle(ux, uy, uz, vx, vy, vz)  # Eq.8
+            if heading:  # the angle at node a between a->a+1 and a->E
+                th = _atan2_angle(ux, uy, uz, directions[m, 0] * cell[0], directions[m, 1] * cell[1],
+                                  directions[m, 2] * cell[2])
+            else:  # Eq.8 as printed: the angle at E between P_aE and P_{a+1}E
+                th = _atan2_angle(ux, uy, uz, vx, vy, vz)
             theta_buf[m] = th
             tsum += th
             le[n, m] = -math.log(D) - math.log(Q)
@@ -467,7 +552,7 @@ def _alive_kernel(edge_ok, offsets, goal_nodes):
 
 @njit(cache=True)
 def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
-            start_nodes, start_cost, start_le, to_goal, le, le_flag, kind, chi_eps, dmin,
+            start_nodes, start_cost, start_le, to_goal, le, le_flag, kind, chi_eps, dmin, heading,
             layered, layer_axis, n_layers, max_steps, prune, alive,
             n_ants, n_iter, alphas, betas,
             normal_evap, rho_const, psi, sigma, mu, rho_min, rho_max, win_d, win_x,
@@ -568,7 +653,7 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
                     break
                 if not le_flag[cur]:
                     _fill_node(cur, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind,
-                               chi_eps, dmin, le, theta_buf)
+                               chi_eps, dmin, heading, le, theta_buf)
                     le_flag[cur] = True
                 cnt = 0
                 mx = -np.inf
@@ -697,9 +782,17 @@ def _kind_of(cfg: ACOConfig) -> int:
     return {"DQ": _K_DQ, "D": _K_D, "Q": _K_Q}[cfg.traditional_heuristic]
 
 
-def _eta_cache(graph, kind: int, eps: float, dmin: float):
+def theta_mode_for(config: ACOConfig, graph_kind: str) -> str:
+    """The theta reading a config uses on a graph kind: "printed" or "heading" ("auto" resolved)."""
+    if config.theta_mode != "auto":
+        return config.theta_mode
+    return "heading" if graph_kind == "grid26" else "printed"
+
+
+def _eta_cache(graph, kind: int, eps: float, dmin: float, heading: bool):
     """The lazily filled static log(eta) table of a graph: (le (N, M) float64, filled (N,) bool)."""
-    key = (id(graph), kind, float(eps) if kind == _K_IMPROVED else 0.0, float(dmin))
+    improved = kind == _K_IMPROVED
+    key = (id(graph), kind, float(eps) if improved else 0.0, float(dmin), bool(heading) and improved)
     ent = _ETA_CACHE.get(key)
     if ent is None or ent[0] is not graph:
         if len(_ETA_CACHE) >= 8:
@@ -742,7 +835,8 @@ def node_log_eta(graph, node: int, config: ACOConfig = PROPOSED) -> np.ndarray:
     le = np.empty((graph.n_nodes, graph.edge_ok.shape[1]))
     buf = np.empty(graph.edge_ok.shape[1])
     _fill_node(int(node), graph.edge_ok, ar["offsets"], ar["directions"], ar["dir_len"], ar["shape"], ar["cell"],
-               ar["goal"], _kind_of(config), float(config.chi_eps), float(config.dist_min_cells), le, buf)
+               ar["goal"], _kind_of(config), float(config.chi_eps), float(config.dist_min_cells),
+               theta_mode_for(config, graph.kind) == "heading", le, buf)
     return le[int(node)].copy()
 
 
@@ -760,7 +854,7 @@ def _start_log_eta(graph, cfg: ACOConfig) -> np.ndarray:
         return -np.log(Q)
     le = -np.log(D) - np.log(Q)
     if kind == _K_IMPROVED and len(pos):
-        th = spatial_angle(graph.start, pos, graph.goal)
+        th = spatial_angle(graph.start, pos, graph.goal, mode=theta_mode_for(cfg, graph.kind))
         le = le - np.log(th + th.mean() + cfg.chi_eps)
     return le
 
@@ -803,7 +897,8 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
     ``length_m`` (inf if no ant finished), per-iteration arrays
     ``best_so_far``, ``iteration_best``, ``mean``, ``finished``, ``dead_ends``,
     and ``ant_steps``, ``kernel_s``, ``kernel_seed``, ``max_steps``,
-    ``dead_at`` (dead ends counted by the number of nodes the ant had visited).
+    ``dead_at`` (dead ends counted by the number of nodes the ant had visited) and
+    ``theta_mode`` (the reading used, "auto" resolved).
     """
     cfg = config
     cfg.validate()
@@ -824,7 +919,8 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
         alphas = np.full(cfg.n_iterations, float(cfg.alpha))
         betas = np.full(cfg.n_iterations, float(cfg.beta))
     kind = _kind_of(cfg)
-    le, flag = _eta_cache(graph, kind, cfg.chi_eps, cfg.dist_min_cells)
+    heading = theta_mode_for(cfg, graph.kind) == "heading"
+    le, flag = _eta_cache(graph, kind, cfg.chi_eps, cfg.dist_min_cells, heading)
     start_le = _start_log_eta(graph, cfg).astype(np.float64)
     to_goal = np.full(graph.n_nodes, np.inf)
     # several links to one node cannot happen (windows are sets), but keep the shortest
@@ -838,7 +934,7 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
                   np.asarray(graph.start, dtype=np.float64), ar["goal"],
                   np.ascontiguousarray(graph.start_nodes, dtype=np.int64),
                   np.ascontiguousarray(graph.start_cost_m, dtype=np.float64), start_le, to_goal, le, flag,
-                  kind, float(cfg.chi_eps), float(cfg.dist_min_cells),
+                  kind, float(cfg.chi_eps), float(cfg.dist_min_cells), heading,
                   layered, int(graph.axis), int(graph.n_layers), max_steps, bool(cfg.prune_dead_ends), alive,
                   int(cfg.n_ants), int(cfg.n_iterations), alphas, betas,
                   bool(cfg.normal_evaporation), float(cfg.rho_constant), float(cfg.psi), float(cfg.sigma),
@@ -848,7 +944,7 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
     nodes, best, h_best, h_it, h_mean, h_fin, h_dead, steps, dead_at = out
     return dict(nodes=nodes, length_m=float(best), best_so_far=h_best, iteration_best=h_it, mean=h_mean,
                 finished=h_fin, dead_ends=h_dead, ant_steps=int(steps), kernel_s=kernel_s, kernel_seed=kseed,
-                max_steps=max_steps, dead_at=dead_at)
+                max_steps=max_steps, dead_at=dead_at, theta_mode="heading" if heading else "printed")
 
 
 def _optimal_iteration(best_so_far: np.ndarray) -> int | None:
@@ -871,7 +967,8 @@ def _plan_aco(planner: str, scenario, seed=None, graphs: GraphCache | None = Non
     g = graphs.get(graph, k=k)
     graph_time = time.perf_counter() - t
     t0 = time.perf_counter()
-    base_info = {"config": cfg.name, "graph": g.kind, "k": int(g.k_window), "ants": cfg.n_ants}
+    base_info = {"config": cfg.name, "graph": g.kind, "k": int(g.k_window), "ants": cfg.n_ants,
+                 "theta_mode": theta_mode_for(cfg, g.kind)}
     if g.direct_ok:
         path = np.vstack([g.start, g.goal])
         return PlanResult(path, float(np.linalg.norm(g.goal - g.start)), "success",

@@ -84,10 +84,7 @@ def planner_descriptions() -> dict[str, str]:
 
 def _load_builtin() -> None:
     # Planners living in other modules register themselves on import.
-    import importlib.util
-
-    if importlib.util.find_spec("acoplan.aco") is not None:
-        from . import aco  # noqa: F401
+    from . import aco  # noqa: F401
 
 
 class GraphCache:
