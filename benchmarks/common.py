@@ -1,0 +1,279 @@
+"""Shared pieces of the benchmark harness.
+
+* the planner families and the paper's published numbers (for comparison only:
+  every verdict in the report is computed from our data);
+* per-run seed derivation that depends on what a run *is* (scenario content,
+  seed index), never on the order runs are scheduled in or on ``--jobs``;
+* stable hashes for run keys (resume);
+* the independent path check recorded for every run;
+* small adapters (dict-or-dataclass metrics, JSON-safe values).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# -- planners ---------------------------------------------------------------------
+
+ACO_PLANNERS = ("aco-traditional", "aco-heuristic", "aco-heuristic-evaporation", "aco-proposed")
+ASTAR_PLANNERS = ("astar", "astar-layered")
+DEFAULT_PLANNERS = ACO_PLANNERS + ASTAR_PLANNERS
+#: planners whose result does not depend on the seed: run once per scenario
+DETERMINISTIC = frozenset(ASTAR_PLANNERS)
+STAGES = ("raw", "spline", "refined")
+STRAIGHT = "straight"
+
+#: the paper's row names
+PAPER_NAMES = {
+    "aco-traditional": "Traditional Ant Colony",
+    "aco-heuristic": "Heuristic-Only Improved",
+    "aco-heuristic-evaporation": "Heuristic and Evaporation Improved",
+    "aco-proposed": "Proposed Method",
+    "spline(aco-proposed)": "Proposed Method (smoothed)",
+    "astar": "A* Algorithm",
+    "astar-layered": "A* on the ACO's layered graph (ours)",
+}
+
+#: The paper's published figures (m, iterations). Only "complex" has the full
+#: table; for "simple" the text gives three algorithms. Used for ratios and
+#: orderings only: the paper publishes neither its peaks nor start/goal, so
+#: absolute lengths are not comparable.
+PAPER = {
+    "complex": {
+        "aco-traditional": (1959.83, 60),
+        "aco-heuristic": (1784.63, 40),
+        "aco-heuristic-evaporation": (1744.04, 32),
+        "aco-proposed": (1725.53, 28),
+        "astar": (1754.71, None),
+    },
+    "simple": {
+        "aco-proposed": (1605.06, 17),
+        "aco-traditional": (1806.75, 57),
+        "astar": (1631.92, None),
+    },
+}
+
+
+def label(stage: str, planner: str) -> str:
+    """The display / OMPL planner name of a (stage, source) pair.
+
+    raw: ``aco-proposed``; spline: ``spline(aco-proposed)``; refined: the seed
+    kind in brackets, e.g. ``refined(spline(aco-proposed))`` or ``refined(straight)``.
+    For refined runs ``planner`` is the seed kind.
+    """
+    if stage == "raw":
+        return planner
+    if stage == "spline":
+        return f"spline({planner})"
+    return f"refined({planner})"
+
+
+# -- hashing and seeds --------------------------------------------------------------
+
+def _canon(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {"__type__": type(obj).__name__, **{k: _canon(v) for k, v in dataclasses.asdict(obj).items()}}
+    if isinstance(obj, dict):
+        return {str(k): _canon(v) for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(obj, (list, tuple)):
+        return [_canon(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _canon(obj.tolist())
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return repr(f) if not math.isfinite(f) else f
+    if isinstance(obj, (str, int, bool)) or obj is None:
+        return obj
+    return repr(obj)
+
+
+def stable_hash(*parts: Any, n: int = 16) -> str:
+    """A hex digest of JSON-canonical ``parts`` (dataclasses, dicts, arrays ok)."""
+    text = json.dumps(_canon(list(parts)), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:n]
+
+
+def file_sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def code_fingerprint(package: str) -> str:
+    """A hash of a package's Python sources: part of every run key, so a rerun after a code change
+    redoes the runs that code produced instead of reusing stale numbers."""
+    import importlib.util
+
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        return "missing"
+    h = hashlib.sha256()
+    for root in spec.submodule_search_locations:
+        for f in sorted(Path(root).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(b"\0")
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def derive_seed(base: int, scenario_hash: str, seed_index: int) -> int:
+    """The planner seed of run ``seed_index`` on a scenario.
+
+    ``SeedSequence([base, scenario key, seed_index])``: a function of the
+    scenario's *content* (not its position on the command line) and the seed
+    index, so results do not depend on scheduling or ``--jobs``. All planners
+    get the same seed for the same index (common random numbers: paired
+    comparisons between variants).
+    """
+    key = int(scenario_hash[:8], 16)
+    ss = np.random.SeedSequence([int(base), key, int(seed_index)])
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+# -- scenarios ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ScenarioRef:
+    """A scenario as the harness refers to it: resolved file, content hash."""
+
+    arg: str          # what the user typed
+    name: str         # Scenario.name
+    path: str         # absolute path of the TOML file
+    sha256: str       # of the file's bytes
+    index: int        # position on the command line (display order only)
+
+
+def resolve_scenario(arg: str, index: int = 0) -> ScenarioRef:
+    """Load (and so validate) a scenario name or path. Raises ScenarioError."""
+    from acoplan import Scenario
+
+    sc = Scenario.load(arg)
+    path = str(Path(sc.source).resolve())
+    return ScenarioRef(arg=arg, name=sc.name, path=path, sha256=file_sha256(path), index=index)
+
+
+# -- JSON -----------------------------------------------------------------------------
+
+def jsonable(obj: Any) -> Any:
+    """Plain JSON values: numpy -> lists/numbers, non-finite floats -> None."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable(dataclasses.asdict(obj))
+    if isinstance(obj, (str, int)) or obj is None:
+        return obj
+    return repr(obj)
+
+
+def get_metric(metrics: Any, name: str, default: Any = None) -> Any:
+    """``metrics[name]`` or ``metrics.name``: trajopt's metrics may be a dict or a dataclass."""
+    if metrics is None:
+        return default
+    if isinstance(metrics, dict):
+        return metrics.get(name, default)
+    return getattr(metrics, name, default)
+
+
+def finite_or_none(x: Any) -> float | None:
+    if x is None:
+        return None
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+# -- the independent check -------------------------------------------------------------
+
+def vertical_gap_check(scenario, path, spacing_m: float = 2.0) -> tuple[bool, float]:
+    """Dense necessary condition: every point, sampled every ``spacing_m``, is at
+    least ``clearance_m`` above the analytic terrain (the vertical gap bounds
+    the Euclidean distance from above, so a failure here is a certain collision).
+
+    Returns (ok, min vertical gap in m).
+    """
+    from acoplan.metrics import resample_polyline
+
+    p = np.asarray(path, dtype=float).reshape(-1, 3)
+    dense = resample_polyline(p, spacing_m) if len(p) > 1 else p
+    gap = dense[:, 2] - scenario.terrain.height(dense[:, 0], dense[:, 1])
+    gmin = float(np.min(gap))
+    return bool(gmin >= scenario.clearance_m - 1e-6), gmin
+
+
+def independent_check(scenario, path) -> dict:
+    """The verdict recorded for every run, whatever the planner claimed.
+
+    ``collision_free`` requires both the certified :func:`acoplan.check_path`
+    (Euclidean clearance along every segment, inside the world box) and the
+    dense vertical-gap test of :func:`vertical_gap_check`.
+    """
+    from acoplan import check_path
+
+    p = np.asarray(path, dtype=float).reshape(-1, 3)
+    if len(p) == 0 or not np.isfinite(p).all():
+        return {"collision_free": False, "certified_free": False, "gap_ok": False, "inside_world": False,
+                "min_clearance_m": None, "min_vertical_gap_m": None, "check_message": "no path"}
+    chk = check_path(scenario, p)
+    gap_ok, gmin = vertical_gap_check(scenario, p)
+    msg = chk.message
+    if chk.collision_free and not gap_ok:
+        msg = (f"certified check passed but the dense vertical-gap check FAILED "
+               f"(min vertical gap {gmin:.2f} m < clearance {scenario.clearance_m} m)")
+    return {
+        "collision_free": bool(chk.collision_free and gap_ok),
+        "certified_free": bool(chk.collision_free),
+        "gap_ok": gap_ok,
+        "inside_world": bool(chk.inside_world),
+        "min_clearance_m": finite_or_none(chk.min_clearance_m),
+        "min_vertical_gap_m": gmin,
+        "check_message": msg,
+    }
+
+
+def uniform_resample(samples, spacing_m: float) -> np.ndarray:
+    """Points at (nearly) equal arc-length spacing along a densely sampled curve, ends kept."""
+    p = np.asarray(samples, dtype=float)
+    if len(p) < 2:
+        return p.copy()
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = s[-1]
+    if total <= 0:
+        return p[:1].copy()
+    n = max(int(math.ceil(total / spacing_m)), 1)
+    t = np.linspace(0.0, total, n + 1)
+    out = np.column_stack([np.interp(t, s, p[:, i]) for i in range(3)])
+    out[0], out[-1] = p[0], p[-1]
+    return out
+
+
+def curve_kinematics(times, velocities, accelerations) -> dict:
+    """Speed and curvature |v x a| / |v|^3 of a sampled trajectory (independent of trajopt's metrics)."""
+    v = np.asarray(velocities, dtype=float).reshape(-1, 3)
+    a = np.asarray(accelerations, dtype=float).reshape(-1, 3)
+    speed = np.linalg.norm(v, axis=1)
+    num = np.linalg.norm(np.cross(v, a), axis=1)
+    den = speed ** 3
+    kappa = np.divide(num, den, out=np.zeros_like(num), where=den > 1e-9)
+    return {"speed_mps": speed, "curvature_per_m": kappa, "accel_mps2": np.linalg.norm(a, axis=1)}

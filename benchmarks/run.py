@@ -1,0 +1,735 @@
+"""Benchmark the planners of acoplan, their spline smoothing and the Drake refinement.
+
+    python -m benchmarks.run simple complex                 # the full benchmark
+    python -m benchmarks.run simple --quick --no-plots      # CI smoke run
+    python -m benchmarks.run tests/data/small.toml --planners astar astar-layered
+
+What runs, per scenario:
+
+raw      every planner; stochastic ones (the ACO variants) once per seed
+         index 0..N-1, deterministic ones (astar, astar-layered: the seed
+         changes nothing) once per scenario and reported as such; repeating
+         them would only measure timing noise.
+spline   the cubic spline (acoplan.smoothing.spline_path) of every raw path.
+refined  the Drake trajectory refinement (trajopt.refine) from each seed kind:
+         the straight line start->goal, every planner's raw path and the spline
+         of every raw path (for stochastic planners from every seed index, or
+         the first ``--refine-seeds`` of them: the refinement is the most
+         expensive stage).
+
+Seeds: run i of a stochastic planner gets the seed
+``SeedSequence([base, scenario key, i])`` (scenario key: from the hash of the
+scenario file's content), so the numbers do not depend on the order of
+scenarios on the command line, on scheduling or on ``--jobs``. Every run is
+checked independently (acoplan.check_path plus a dense vertical-gap test on
+the analytic terrain), whatever the planner claimed.
+
+Outputs in ``--out``: runs.jsonl (the durable log, one line per finished run;
+rerunning with the same --out reuses every finished run), results.json,
+results.db (OMPL benchmark schema: Planner Arena opens it), summary.md and
+PNG figures. See benchmarks/store.py for the formats.
+"""
+
+from __future__ import annotations
+
+import os
+
+# One thread per process: workers are the parallelism, and the same thread
+# count in-process (--jobs 1) and in workers keeps the numbers identical.
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import multiprocessing as mp  # noqa: E402
+import platform  # noqa: E402
+import signal  # noqa: E402
+import socket  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import traceback  # noqa: E402
+from collections import deque  # noqa: E402
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa: E402
+from concurrent.futures.process import BrokenProcessPool  # noqa: E402
+from datetime import datetime, timezone  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from .common import (  # noqa: E402
+    ACO_PLANNERS, DEFAULT_PLANNERS, DETERMINISTIC, STAGES, STRAIGHT, ScenarioRef, code_fingerprint,
+    curve_kinematics, derive_seed,
+    finite_or_none, get_metric, independent_check, jsonable, label, resolve_scenario, stable_hash,
+    uniform_resample,
+)
+
+#: bump when the content of a record changes: every key changes with it
+RECORD_VERSION = 2
+DEFAULT_SEEDS = 10
+DEFAULT_REFINE_SEEDS = None  # all seeds
+QUICK_SEEDS = 2
+QUICK_ACO = {"n_iterations": 20, "n_ants": 10}
+QUICK_REFINE_SEEDS = 1
+SPLINE_OPTIONS = {"parametrization": "chord", "bc_type": "not-a-knot", "spacing_m": 5.0}
+#: decimals (metres) of stored curve samples (spline, trajectory): 1 mm
+CURVE_DECIMALS = 3
+#: curves (spline samples, trajectories) are checked and measured on all their samples (<= 5 m
+#: apart) but stored thinned to about this spacing: a full-resolution store is ~40 MB per default run
+STORE_SPACING_M = 20.0
+STAGE_ORDER = {s: i for i, s in enumerate(STAGES)}
+
+
+class UsageError(Exception):
+    """Bad arguments or scenario files: exit 2 with one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="python -m benchmarks.run",
+        description="Benchmark acoplan's planners (the paper's four ACO variants, A*), the cubic-spline "
+                    "smoothing and the Drake trajectory refinement on one or more scenarios; print the paper's "
+                    "tables with our numbers and write results.json, results.db (OMPL schema), summary.md and "
+                    "figures to --out. Rerunning with the same --out resumes: finished runs are not redone.",
+        epilog="Stochastic planners (the ACO variants) run once per seed index with seeds derived from "
+               "the scenario file's content and the index (SeedSequence), so numbers do not depend on order or "
+               "--jobs; deterministic ones (astar, astar-layered) once per scenario. Every raw path is smoothed "
+               "(stage spline) and refined with Drake (stage refined), as is the straight line start->goal. "
+               "A run is reused on a rerun when its scenario file, planner, stage, seed, configuration and the "
+               "source code of acoplan (and trajopt, for refined runs) are unchanged. "
+               "Exit status: 0 on success, 2 on bad arguments or scenario files, 1 if runs raised "
+               "errors, 130 if interrupted (finished runs are kept; rerun the same command to resume).",
+    )
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                   help="a scenario name from data/scenarios/ (e.g. simple, complex) or a path to a TOML file")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help=f"seed indices per stochastic planner (default {DEFAULT_SEEDS}, {QUICK_SEEDS} with --quick); "
+                        "deterministic planners (astar*) run once per scenario")
+    p.add_argument("--planners", nargs="+", default=None, metavar="P",
+                   help="planners to run (default: " + " ".join(DEFAULT_PLANNERS) + ")")
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output directory (default: results/); reused runs are read from DIR/runs.jsonl")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes (default: the number of CPUs available); --jobs 1 runs in-process. "
+                        "Results are identical for any N (except timings)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"CI mode: {QUICK_SEEDS} seeds, ACO with n_iterations={QUICK_ACO['n_iterations']} and "
+                        f"n_ants={QUICK_ACO['n_ants']} (dataclasses.replace of each planner's config), "
+                        f"refinement from {QUICK_REFINE_SEEDS} seed per planner")
+    p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
+    p.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES), metavar="STAGE",
+                   help="stages to run: raw spline refined (default: all; raw always runs, the others need it)")
+    p.add_argument("--refine-seeds", type=int, default=None, metavar="K",
+                   help=f"refine the paths of the first K seed indices of each stochastic planner "
+                        f"(default: all --seeds, {QUICK_REFINE_SEEDS} with --quick; capped at --seeds). "
+                        "Deterministic planners and the straight line are always refined once")
+    p.add_argument("--base-seed", type=int, default=0, metavar="S", help="base of the seed derivation (default 0)")
+    p.add_argument("--aco-iterations", type=int, default=None, metavar="R",
+                   help="override every ACO variant's n_iterations (R_max)")
+    p.add_argument("--aco-ants", type=int, default=None, metavar="M", help="override every ACO variant's n_ants")
+    return p
+
+
+# ---------------------------------------------------------------------------------- options
+
+def aco_config(planner: str, args) -> object:
+    """The ACOConfig a variant runs with in this benchmark (paper defaults unless overridden)."""
+    from acoplan import aco
+
+    cfg = aco.CONFIGS[planner]
+    changes = dict(QUICK_ACO) if args.quick else {}
+    if args.aco_iterations is not None:
+        changes["n_iterations"] = args.aco_iterations
+    if args.aco_ants is not None:
+        changes["n_ants"] = args.aco_ants
+    return dataclasses.replace(cfg, **changes) if changes else cfg
+
+
+def planner_options(planner: str, args) -> tuple[dict, dict]:
+    """(keyword options for acoplan.plan, a JSON description of the configuration)."""
+    if planner in ACO_PLANNERS or planner.startswith("aco"):
+        try:
+            cfg = aco_config(planner, args)
+        except (ImportError, KeyError):
+            return {}, {"planner": planner}
+        return {"config": cfg}, {"planner": planner, "config": jsonable(dataclasses.asdict(cfg))}
+    return {}, {"planner": planner}
+
+
+def refine_setup(sc) -> tuple[object, object, dict]:
+    """(limits, options, JSON description) for trajopt.refine on a scenario."""
+    from trajopt import Limits, RefineOptions
+
+    limits = Limits.from_scenario(sc)
+    options = RefineOptions()
+    return limits, options, {"limits": jsonable(limits), "options": jsonable(options)}
+
+
+# ---------------------------------------------------------------------------------- workers
+
+_SCENARIOS: dict = {}
+
+
+def _worker_init() -> None:
+    # Ctrl-C is the parent's business: it cancels and reports; workers just die with it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _scenario(path: str, sha: str):
+    """The worker's Scenario object for a file (kept, so its graph caches live across runs)."""
+    from acoplan import Scenario
+
+    from .common import file_sha256
+
+    sc = _SCENARIOS.get(path)
+    if sc is None:
+        got = file_sha256(path)
+        if got != sha:
+            raise RuntimeError(f"{path} changed while the benchmark was running")
+        sc = Scenario.load(path)
+        _SCENARIOS[path] = sc
+    return sc
+
+
+_EMPTY = {
+    "status": None, "message": "", "length_m": None, "reported_length_m": None, "iterations": None,
+    "time_s": None, "graph_time_s": None, "collision_free": False, "certified_free": None, "gap_ok": None,
+    "inside_world": None, "claimed_free": None, "min_clearance_m": None, "min_vertical_gap_m": None,
+    "check_message": "", "path_note": "", "duration_s": None, "within_limits": None, "smoothness": None,
+    "turning_points": None, "max_curvature_per_m": None, "curvature_source": None, "max_speed_mps": None,
+    "max_accel_mps2": None, "feasible": None,
+    "claimed_feasible": None, "path_m": [], "times_s": None, "velocities_mps": None, "accelerations_mps2": None,
+    "history": [], "info": {},
+}
+
+
+def _thin(points: np.ndarray, spacing_m: float = STORE_SPACING_M) -> np.ndarray:
+    """Indices of a subset of curve samples about ``spacing_m`` apart along the curve, both ends kept."""
+    p = np.asarray(points, dtype=float)
+    if len(p) <= 2:
+        return np.arange(len(p))
+    d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    idx = np.searchsorted(d, np.arange(0.0, d[-1], spacing_m))
+    return np.unique(np.concatenate([[0], idx, [len(p) - 1]]))
+
+
+def _spline_samples(raw_path: np.ndarray):
+    from acoplan.smoothing import spline_path
+
+    return spline_path(raw_path, **SPLINE_OPTIONS)
+
+
+def _geometry(sc, path: np.ndarray, curve: bool) -> dict:
+    """Length, OMPL smoothness, turning points and (for polylines) vertex curvature."""
+    from acoplan import metrics
+
+    if curve:
+        # A C2 curve has no corners: "turning points" are not defined for it. OMPL's smoothness of
+        # dense samples grows with the sample count, so it is taken on the curve resampled at the
+        # grid's cell size (the spacing of the raw paths' nodes), comparable with the polylines.
+        cell = float(np.min(sc.cell))
+        return {"length_m": metrics.path_length(path),
+                "smoothness": metrics.smoothness(uniform_resample(path, cell)), "turning_points": None}
+    gm = metrics.geometry_metrics(path)
+    return {"length_m": gm.length_m, "smoothness": gm.smoothness, "turning_points": gm.turning_points,
+            "max_curvature_per_m": gm.max_curvature_per_m, "curvature_source": "polyline vertices (Menger)"}
+
+
+def _run_raw(sc, task) -> dict:
+    import acoplan
+
+    res = acoplan.plan(sc, task["planner"], seed=task["seed"], **task["options"])
+    path = np.asarray(res.path, dtype=float).reshape(-1, 3)
+    out = {"status": res.status, "message": res.message, "reported_length_m": finite_or_none(res.length_m),
+           "iterations": res.iterations, "time_s": res.time_s, "graph_time_s": res.graph_time_s,
+           "history": [dict(h) for h in res.history],
+           "info": {k: v for k, v in dict(res.info).items() if k != "config_fields"}}
+    if len(path):
+        out["path_m"] = path
+        out["claimed_free"] = res.status == "success"
+        out.update(independent_check(sc, path))
+        out.update(_geometry(sc, path, curve=False))
+        ends = bool(np.allclose(path[0], sc.start) and np.allclose(path[-1], sc.goal))
+        if not ends:
+            out["collision_free"] = False
+            out["check_message"] = "path does not run from the scenario's start to its goal"
+        rep = out["reported_length_m"]
+        if rep is not None and abs(rep - out["length_m"]) > 1e-6 * max(1.0, rep):
+            out["message"] += f" [reported length {rep:.3f} m differs from the path's {out['length_m']:.3f} m]"
+    return out
+
+
+def _run_spline(sc, task) -> dict:
+    from acoplan.smoothing import spline_path
+
+    src = np.asarray(task["input_path"], dtype=float).reshape(-1, 3)
+    if len(src) < 2:
+        return {"status": "no-input", "message": f"no raw path to smooth ({task['input_status']})"}
+    t = time.perf_counter()
+    sp = spline_path(src, scenario=sc, **SPLINE_OPTIONS)
+    dt = time.perf_counter() - t
+    samples = np.asarray(sp.samples_m, dtype=float)
+    out = {"status": "success", "message": sp.message, "time_s": dt,
+           "claimed_free": sp.collision_free, "max_curvature_per_m": float(sp.max_curvature_per_m),
+           "curvature_source": "spline (analytic, at the samples)", "reported_length_m": float(sp.length_m),
+           "info": {"samples": int(len(samples)), "nodes": int(len(sp.nodes_m))}}
+    out.update(independent_check(sc, samples))
+    out.update(_geometry(sc, samples, curve=True))
+    keep = _thin(samples)
+    out["path_m"] = np.round(samples[keep], CURVE_DECIMALS)
+    out["path_m"][0], out["path_m"][-1] = samples[0], samples[-1]
+    out["path_note"] = (f"{len(keep)} of {len(samples)} spline samples (about {STORE_SPACING_M:g} m apart); "
+                        "checks and metrics used all samples")
+    return out
+
+
+def _run_refined(sc, task) -> dict:
+    import trajopt
+
+    if task["planner"] == STRAIGHT:
+        seed_path = np.asarray(trajopt.straight_line_seed(sc), dtype=float).reshape(-1, 3)
+    elif task["planner"].startswith("spline("):
+        # the spline is recomputed from its raw path (deterministic): every sample, not the thinned store
+        raw = np.asarray(task["input_path"], dtype=float).reshape(-1, 3)
+        if len(raw) < 2:
+            return {"status": "no-input", "message": f"no seed path to refine ({task['input_status']})"}
+        seed_path = np.asarray(_spline_samples(raw).samples_m, dtype=float)
+    else:
+        seed_path = np.asarray(task["input_path"], dtype=float).reshape(-1, 3)
+        if len(seed_path) < 2:
+            return {"status": "no-input", "message": f"no seed path to refine ({task['input_status']})"}
+    limits, options, _ = refine_setup(sc)
+    traj = trajopt.refine(sc, seed_path, limits=limits, options=options)
+    pos = np.asarray(traj.positions_m, dtype=float).reshape(-1, 3)
+    m = traj.metrics
+    out = {"status": str(traj.status), "message": str(traj.message), "iterations": traj.iterations,
+           "time_s": float(traj.solve_time_s), "claimed_feasible": bool(traj.feasible),
+           "reported_length_m": finite_or_none(get_metric(m, "length_m")),
+           "info": {"trajopt_metrics": jsonable(m), "seed_points": int(len(seed_path))}}
+    times = np.asarray(traj.times_s, dtype=float).reshape(-1)
+    if len(pos) >= 2 and np.isfinite(pos).all() and np.isfinite(times).all():
+        vel = np.asarray(traj.velocities_mps, dtype=float).reshape(-1, 3)
+        acc = np.asarray(traj.accelerations_mps2, dtype=float).reshape(-1, 3)
+        kin = curve_kinematics(times, vel, acc)
+        keep = _thin(pos)
+        out.update({"path_m": np.round(pos[keep], CURVE_DECIMALS), "times_s": np.round(times[keep], 4),
+                    "velocities_mps": np.round(vel[keep], 4), "accelerations_mps2": np.round(acc[keep], 5),
+                    "path_note": f"{len(keep)} of {len(pos)} trajectory samples (about {STORE_SPACING_M:g} m "
+                                 "apart); checks and metrics used all samples",
+                    "duration_s": float(times[-1])})
+        out.update(independent_check(sc, pos))
+        out.update(_geometry(sc, pos, curve=True))
+        out["max_speed_mps"] = float(kin["speed_mps"].max())
+        out["max_accel_mps2"] = float(kin["accel_mps2"].max())
+        out["max_curvature_per_m"] = float(kin["curvature_per_m"].max())
+        out["curvature_source"] = "trajectory |v x a| / |v|^3 at the samples"
+        lim = sc.vehicle
+        tol = 1e-3
+        within = (out["max_speed_mps"] <= lim.v_max_mps * (1 + tol)
+                  and out["max_accel_mps2"] <= lim.a_max_mps2 * (1 + tol)
+                  and out["max_curvature_per_m"] <= (1.0 / lim.min_turn_radius_m) * (1 + tol))
+        out["within_limits"] = bool(within)
+        # "feasible" is our verdict: collision-free by the independent check and inside the vehicle
+        # limits by our own evaluation of the samples; trajopt's own claim is kept as claimed_feasible
+        out["feasible"] = bool(out["collision_free"] and within)
+    else:
+        out["feasible"] = False
+    return out
+
+
+def _base_record(task: dict) -> dict:
+    rec = dict(_EMPTY)
+    rec.update({k: task[k] for k in ("key", "stage", "planner", "label", "seed", "seed_index", "source_key",
+                                     "config", "deterministic")})
+    sc_ref = task["scenario"]
+    rec.update({"version": RECORD_VERSION, "scenario": sc_ref["name"], "scenario_file": sc_ref["path"],
+                "scenario_hash": sc_ref["sha256"]})
+    return rec
+
+
+def error_record(task: dict, message: str, tb: str = "") -> dict:
+    """A record of a run that raised (or whose worker died); such runs are retried on the next invocation."""
+    rec = _base_record(task)
+    rec.update({"status": "error", "message": message, "traceback": tb, "collision_free": False, "path_m": [],
+                "wall_s": None})
+    return jsonable(rec)
+
+
+def execute(task: dict) -> dict:
+    """Run one task (in a worker or in-process); never raises: errors become records."""
+    t0 = time.perf_counter()
+    rec = _base_record(task)
+    try:
+        sc = _scenario(task["scenario"]["path"], task["scenario"]["sha256"])
+        run = {"raw": _run_raw, "spline": _run_spline, "refined": _run_refined}[task["stage"]]
+        rec.update(run(sc, task))
+    except Exception as exc:  # recorded, retried on the next run with the same --out
+        rec = error_record(task, f"{type(exc).__name__}: {exc}", traceback.format_exc()[-4000:])
+    rec["wall_s"] = time.perf_counter() - t0
+    return jsonable(rec)
+
+
+# ---------------------------------------------------------------------------------- the task graph
+
+class Benchmark:
+    """Builds the tasks of a request, runs the missing ones and collects the records."""
+
+    def __init__(self, args, refs: list[ScenarioRef], scenarios: dict, store, pbar=None):
+        self.args = args
+        self.refs = refs
+        self.scenarios = scenarios  # sha -> Scenario (main process copy)
+        self.store = store
+        self.pbar = pbar
+        self.records: dict[str, dict] = {}
+        self.executed = 0
+        self.reused = 0
+        self.errors = 0
+        self._refine_cfg: dict = {}
+        self._planner_cfg = {p: planner_options(p, args) for p in args.planners}
+        # run keys hold the code that produced the run (see common.code_fingerprint)
+        self.code = {"acoplan": code_fingerprint("acoplan")}
+        if "refined" in args.stages:
+            self.code["trajopt"] = code_fingerprint("trajopt")
+
+    # -- sizes ------------------------------------------------------------------
+    def seed_indices(self, planner: str) -> range:
+        return range(1) if planner in DETERMINISTIC else range(self.args.seeds)
+
+    def refine_indices(self, planner: str) -> range:
+        if planner in DETERMINISTIC:
+            return range(1)
+        return range(min(self.args.refine_seeds, self.args.seeds))
+
+    def total(self) -> int:
+        n = 0
+        st = self.args.stages
+        for _ in self.refs:
+            for p in self.args.planners:
+                k = len(self.seed_indices(p))
+                r = len(self.refine_indices(p))
+                n += k
+                if "spline" in st:
+                    n += k
+                if "refined" in st:
+                    n += r * (2 if "spline" in st else 1)
+            if "refined" in st:
+                n += 1
+        return n
+
+    # -- tasks --------------------------------------------------------------------
+    def _task(self, ref: ScenarioRef, stage, planner, seed_index, seed, key, config, source=None, options=None):
+        return {"key": key, "stage": stage, "planner": planner, "label": label(stage, planner),
+                "scenario": {"name": ref.name, "path": ref.path, "sha256": ref.sha256},
+                "seed_index": seed_index, "seed": seed, "config": config, "options": options or {},
+                "deterministic": (planner.split("(")[-1].rstrip(")") in DETERMINISTIC or planner == STRAIGHT),
+                "source_key": None if source is None else source["key"],
+                "input_path": None if source is None else source.get("path_m") or [],
+                "input_status": None if source is None else f"{source.get('label')}: {source.get('status')}"}
+
+    def _refine_config(self, ref: ScenarioRef) -> dict:
+        if ref.sha256 not in self._refine_cfg:
+            self._refine_cfg[ref.sha256] = refine_setup(self.scenarios[ref.sha256])[2]
+        return self._refine_cfg[ref.sha256]
+
+    def initial_tasks(self) -> list[dict]:
+        tasks = []
+        for ref in self.refs:
+            if "refined" in self.args.stages:
+                cfg = self._refine_config(ref)
+                key = stable_hash(RECORD_VERSION, "refined", ref.sha256, STRAIGHT, cfg, self.code)
+                tasks.append(self._task(ref, "refined", STRAIGHT, 0, None, key, {"refine": cfg}))
+            for p in self.args.planners:
+                options, cfg = self._planner_cfg[p]
+                for i in self.seed_indices(p):
+                    seed = derive_seed(self.args.base_seed, ref.sha256, i)
+                    key = stable_hash(RECORD_VERSION, "raw", ref.sha256, p, seed, cfg, self.code["acoplan"])
+                    tasks.append(self._task(ref, "raw", p, i, seed, key, cfg, options=options))
+        return tasks
+
+    def dependents(self, rec: dict) -> list[dict]:
+        st = self.args.stages
+        ref = next(r for r in self.refs if r.sha256 == rec["scenario_hash"])
+        out = []
+        if rec["stage"] == "raw":
+            if "spline" in st:
+                key = stable_hash(RECORD_VERSION, "spline", rec["key"], SPLINE_OPTIONS, self.code["acoplan"])
+                out.append(self._task(ref, "spline", rec["planner"], rec["seed_index"], rec["seed"], key,
+                                      {"source": rec["config"], "spline": SPLINE_OPTIONS}, source=rec))
+        if rec["stage"] in ("raw", "spline") and "refined" in st \
+                and rec["seed_index"] in self.refine_indices(rec["planner"]):
+            cfg = self._refine_config(ref)
+            kind = rec["planner"] if rec["stage"] == "raw" else f"spline({rec['planner']})"
+            key = stable_hash(RECORD_VERSION, "refined", rec["key"], cfg, self.code)
+            task = self._task(ref, "refined", kind, rec["seed_index"], rec["seed"], key,
+                              {"source": rec["config"], "refine": cfg}, source=rec)
+            if rec["stage"] == "spline":
+                # the worker recomputes the spline from the raw path (the store holds thinned samples)
+                raw = self.records[rec["source_key"]]
+                task["input_path"] = raw.get("path_m") or [] if rec.get("path_m") else []
+            out.append(task)
+        return out
+
+    # -- execution -------------------------------------------------------------------
+    def _finish(self, rec: dict, reused: bool, ready: deque) -> None:
+        if not reused:
+            self.store.append(rec)
+            self.executed += 1
+        else:
+            self.reused += 1
+        self.records[rec["key"]] = rec
+        deps = self.dependents(rec)
+        if rec.get("status") == "error":
+            # no dependents: they would be stored as "no input" under the keys the retried run will
+            # have on the next invocation (a run's key does not depend on how it ended)
+            self.errors += 1
+            skipped, deps = self._count_tree(deps), []
+            if self.pbar is not None:
+                self.pbar.total -= skipped
+        if self.pbar is not None:
+            self.pbar.update(1)
+            self.pbar.set_postfix_str(f"{rec['scenario']} {rec['label']}", refresh=False)
+        ready.extend(deps)
+
+    def _count_tree(self, tasks) -> int:
+        """How many runs these tasks and their dependents would be (for the progress bar)."""
+        n = 0
+        for t in tasks:
+            n += 1
+            if t["stage"] == "spline" and "refined" in self.args.stages \
+                    and t["seed_index"] in self.refine_indices(t["planner"]):
+                n += 1  # its refined(spline(...))
+        return n
+
+    def run(self, make_executor=None) -> None:
+        """Run the missing tasks: in-process, or on the pool ``make_executor()`` builds.
+
+        A worker that dies (a crash in native code) breaks the pool: the runs in flight then become
+        error records (retried next time) and a fresh pool takes over the remaining tasks.
+        """
+        ready = deque(self.initial_tasks())
+        inflight: dict = {}
+        self.executor = make_executor() if make_executor else None
+        while ready or inflight:
+            while ready and (self.executor is None or len(inflight) < self.args.jobs):
+                task = ready.popleft()
+                if self.store.done(task["key"]):
+                    self._finish(self.store.get(task["key"]), True, ready)
+                elif self.executor is None:
+                    self._finish(execute(task), False, ready)
+                else:
+                    # at most one task per worker is handed to the pool, so a worker crash costs the
+                    # runs in flight, not everything queued
+                    inflight[self.executor.submit(execute, task)] = task
+            if inflight:
+                done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+                broken = False
+                for fut in done:
+                    task = inflight.pop(fut)
+                    try:
+                        rec = fut.result()
+                    except BrokenProcessPool as exc:
+                        broken = True
+                        rec = error_record(task, f"worker process died ({exc}) while this run or another one "
+                                                 "in flight was executing")
+                    self._finish(rec, False, ready)
+                if broken:
+                    for fut, task in list(inflight.items()):
+                        self._finish(error_record(task, "worker process died while this run was in flight"),
+                                     False, ready)
+                    inflight.clear()
+                    self.executor.shutdown(wait=False, cancel_futures=True)
+                    self.executor = make_executor()
+
+    def ordered_records(self) -> list[dict]:
+        order = {r.sha256: r.index for r in self.refs}
+        plist = list(self.args.planners)
+
+        def key(r):
+            base = r["planner"]
+            inner = base[len("spline("):-1] if base.startswith("spline(") else base
+            pi = plist.index(inner) if inner in plist else -1
+            return (order[r["scenario_hash"]], STAGE_ORDER[r["stage"]], pi, base.startswith("spline("),
+                    r["seed_index"])
+
+        return sorted(self.records.values(), key=key)
+
+
+# ---------------------------------------------------------------------------------- main
+
+def _cpuinfo() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} logical CPUs)"
+    except OSError:
+        pass
+    return f"{platform.processor() or platform.machine()} ({os.cpu_count()} logical CPUs)"
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    v = {"python": platform.python_version()}
+    for pkg in ("acoplan", "numpy", "scipy", "numba", "drake", "matplotlib"):
+        try:
+            v[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            v[pkg] = None
+    return v
+
+
+def parse_args(argv):
+    args = build_parser().parse_args(argv)
+    if args.seeds is None:
+        args.seeds = QUICK_SEEDS if args.quick else DEFAULT_SEEDS
+    if args.refine_seeds is None:
+        args.refine_seeds = QUICK_REFINE_SEEDS if args.quick else (DEFAULT_REFINE_SEEDS or args.seeds)
+    args.refine_seeds = min(args.refine_seeds, args.seeds)
+    if args.jobs is None:
+        try:
+            args.jobs = len(os.sched_getaffinity(0))
+        except AttributeError:
+            args.jobs = os.cpu_count() or 1
+    for name, lo in (("seeds", 1), ("jobs", 1), ("refine_seeds", 0), ("aco_iterations", 1), ("aco_ants", 1)):
+        v = getattr(args, name)
+        if v is not None and v < lo:
+            raise UsageError(f"--{name.replace('_', '-')} must be at least {lo}, got {v}")
+    if args.base_seed < 0:
+        raise UsageError(f"--base-seed must be non-negative, got {args.base_seed}")
+    import acoplan
+
+    available = acoplan.planners()
+    planners = list(DEFAULT_PLANNERS) if args.planners is None else list(dict.fromkeys(args.planners))
+    unknown = [p for p in planners if p not in available]
+    if unknown:
+        raise UsageError(f"unknown planner {unknown[0]!r} (available: {', '.join(available)})")
+    args.planners = planners
+    args.stages = [s for s in STAGES if s in set(args.stages) | {"raw"}]
+    return args
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        args = parse_args(argv)
+        from acoplan import Scenario, ScenarioError
+
+        refs, scenarios = [], {}
+        for i, s in enumerate(args.scenarios):
+            try:
+                ref = resolve_scenario(s, index=i)
+            except ScenarioError as exc:
+                raise UsageError(str(exc)) from None
+            if ref.sha256 in scenarios:
+                continue  # the same file twice
+            refs.append(ref)
+            scenarios[ref.sha256] = Scenario.load(ref.path)
+        if "refined" in args.stages:
+            try:
+                import trajopt  # noqa: F401
+            except ImportError as exc:
+                raise UsageError(f"the refined stage needs trajopt ({exc}); use --stages raw spline") from None
+    except UsageError as exc:
+        print(f"python -m benchmarks.run: error: {exc}", file=sys.stderr)
+        return 2
+
+    from . import report
+    from .store import RunStore, StoreLocked
+
+    out = Path(args.out)
+    try:
+        store = RunStore(out)
+    except StoreLocked as exc:
+        print(f"python -m benchmarks.run: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"python -m benchmarks.run: error: cannot use --out {out}: {exc}", file=sys.stderr)
+        return 2
+
+    notes = []
+    if args.quick:
+        ex = args.planners[0] if args.planners else None
+        changes = ", ".join(f"{k}={v}" for k, v in QUICK_ACO.items())
+        notes.append(f"QUICK MODE (CI): {args.seeds} seeds, ACO configs changed by dataclasses.replace({changes}) "
+                     f"(paper defaults: n_iterations=100, n_ants=30), refinement from {args.refine_seeds} seed "
+                     f"per stochastic planner. Numbers are NOT comparable with a full run.")
+    if args.aco_iterations or args.aco_ants:
+        notes.append(f"ACO overrides: n_iterations={args.aco_iterations}, n_ants={args.aco_ants}")
+    for n in notes:
+        print(n)
+
+    started = datetime.now(timezone.utc).astimezone()
+    t0 = time.perf_counter()
+    from tqdm import tqdm
+
+    interrupted = False
+
+    def _terminate(signum, frame):  # SIGTERM (and SIGINT where a shell ignored it) end the run like Ctrl-C
+        raise KeyboardInterrupt
+
+    old_term = signal.signal(signal.SIGTERM, _terminate)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _terminate)
+    with store:
+        bench = Benchmark(args, refs, scenarios, store)
+        total = bench.total()
+        print(f"{len(refs)} scenario(s), {len(args.planners)} planner(s), {args.seeds} seed(s), stages "
+              f"{' '.join(args.stages)}: {total} runs; --jobs {args.jobs}; out {out}/")
+        if store.skipped_lines:
+            print(f"note: {store.skipped_lines} unreadable line(s) in {store.path} ignored (torn write?)")
+        with tqdm(total=total, unit="run", desc="benchmark", file=sys.stderr, dynamic_ncols=True) as pbar:
+            bench.pbar = pbar
+            bench.executor = None
+
+            def make_executor():
+                return ProcessPoolExecutor(max_workers=args.jobs, mp_context=mp.get_context("spawn"),
+                                           initializer=_worker_init)
+
+            try:
+                bench.run(make_executor if args.jobs > 1 else None)
+            except KeyboardInterrupt:
+                interrupted = True
+            finally:
+                executor = bench.executor
+                if executor is not None:
+                    if interrupted:
+                        for proc in list(getattr(executor, "_processes", {}).values()):
+                            proc.terminate()  # our own workers: in-flight runs are abandoned
+                    executor.shutdown(wait=True, cancel_futures=True)
+                signal.signal(signal.SIGTERM, old_term)
+        wall = time.perf_counter() - t0
+        if interrupted:
+            print(f"\ninterrupted: {bench.executed} new run(s) were saved to {store.path}; "
+                  f"rerun the same command to resume", file=sys.stderr)
+            return 130
+        records = bench.ordered_records()
+        meta = {
+            "command": "python -m benchmarks.run " + " ".join(argv),
+            "date": started.isoformat(timespec="seconds"),
+            "hostname": socket.gethostname(), "cpuinfo": _cpuinfo(), "versions": _versions(),
+            "scenarios": [dataclasses.asdict(r) for r in refs],
+            "planners": args.planners, "stages": args.stages, "seeds": args.seeds,
+            "refine_seeds": args.refine_seeds, "base_seed": args.base_seed, "jobs": args.jobs,
+            "quick": args.quick, "notes": notes, "record_version": RECORD_VERSION, "code": bench.code,
+            "runs_total": len(records), "executed_runs": bench.executed, "reused_runs": bench.reused,
+            "error_runs": bench.errors, "wall_time_s": wall,
+            "paper_note": "the paper's 10 km world publishes neither its peaks nor its start/goal: "
+                          "absolute lengths are not comparable, only ratios and orderings",
+        }
+        report.write_outputs(out, meta, records, scenarios, plots=not args.no_plots)
+    print(f"runs: {bench.executed} executed, {bench.reused} reused from {out / 'runs.jsonl'}, "
+          f"{bench.errors} error(s); wall time {wall:.1f} s")
+    if bench.errors:
+        first = next(r for r in records if r.get("status") == "error")
+        print(f"first error: {first['scenario']} {first['label']} seed {first['seed_index']}: {first['message']}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
