@@ -18,9 +18,22 @@ against scipy.sparse.csgraph):
 larger g (deeper nodes), which expands far fewer nodes on open terrain
 without affecting optimality.
 
-Data layout: flat node numbering, a binary heap in preallocated arrays with
-lazy deletion (stale entries are skipped when popped), and the edge mask
-``edge_ok[node, direction]`` walked by offset arithmetic.
+Data layout (chosen for speed; see benchmarks/perf.py):
+
+* an *indexed* binary heap with decrease-key (``hpos[node]`` is the node's
+  slot): every node is in the heap at most once, so a pop never meets a stale
+  entry (lazy deletion popped ~4 entries per expanded node on the 26-grid);
+  heap keys (f, g) live in the heap's own arrays, sifts move a hole instead of
+  swapping;
+* per-node state is allocated zeroed by numpy (calloc: large arrays get the
+  operating system's lazily zeroed pages, so mostly only the pages of nodes
+  the search touches are ever written; the kernel never sweeps all N nodes)
+  and read through a state byte (bit 0: g known, bit 1: closed, bit 2:
+  joined to the goal), so g needs no inf fill; node ids are int32 where
+  they fit (13 bytes of state per node instead of 18);
+* neighbour coordinates come from the expanded node's (i, j, k) plus the
+  direction, not from divisions;
+* the edge mask ``edge_ok[node, direction]`` is walked by offset arithmetic.
 """
 
 from __future__ import annotations
@@ -34,54 +47,67 @@ __all__ = ["astar_nodes"]
 
 
 @njit(cache=True, inline="always")
-def _less(fa, ga, fb, gb):
+def _before(fa, ga, fb, gb):
+    """Heap order: smaller f first, ties towards larger g."""
     return fa < fb or (fa == fb and ga > gb)
 
 
-@njit(cache=True)
-def _push(hf, hg, hn, size, f, g, n):
-    i = size
-    hf[i] = f
-    hg[i] = g
-    hn[i] = n
-    while i > 0:
-        p = (i - 1) >> 1
-        if _less(hf[i], hg[i], hf[p], hg[p]):
-            hf[i], hf[p] = hf[p], hf[i]
-            hg[i], hg[p] = hg[p], hg[i]
-            hn[i], hn[p] = hn[p], hn[i]
-            i = p
+@njit(cache=True, inline="always")
+def _sift_up(hf, hg, hn, hpos, p, f, g, v):
+    """Place (f, g, v) at slot p or above (p is a hole: the heap's end or v's old slot)."""
+    while p > 0:
+        q = (p - 1) >> 1
+        if _before(f, g, hf[q], hg[q]):
+            hf[p] = hf[q]
+            hg[p] = hg[q]
+            w = hn[q]
+            hn[p] = w
+            hpos[w] = p
+            p = q
         else:
             break
-    return size + 1
+    hf[p] = f
+    hg[p] = g
+    hn[p] = v
+    hpos[v] = p
 
 
-@njit(cache=True)
-def _pop(hf, hg, hn, size):
-    f = hf[0]
-    g = hg[0]
-    n = hn[0]
-    size -= 1
-    hf[0] = hf[size]
-    hg[0] = hg[size]
-    hn[0] = hn[size]
-    i = 0
+@njit(cache=True, inline="always")
+def _sift_down(hf, hg, hn, hpos, size, p, f, g, v):
+    """Place (f, g, v) at hole p or below, in a heap of ``size`` entries."""
     while True:
-        l = 2 * i + 1
-        if l >= size:
+        c = 2 * p + 1
+        if c >= size:
             break
-        c = l
-        r = l + 1
-        if r < size and _less(hf[r], hg[r], hf[l], hg[l]):
+        r = c + 1
+        if r < size and _before(hf[r], hg[r], hf[c], hg[c]):
             c = r
-        if _less(hf[c], hg[c], hf[i], hg[i]):
-            hf[i], hf[c] = hf[c], hf[i]
-            hg[i], hg[c] = hg[c], hg[i]
-            hn[i], hn[c] = hn[c], hn[i]
-            i = c
+        if _before(hf[c], hg[c], f, g):
+            hf[p] = hf[c]
+            hg[p] = hg[c]
+            w = hn[c]
+            hn[p] = w
+            hpos[w] = p
+            p = c
         else:
             break
-    return f, g, n, size
+    hf[p] = f
+    hg[p] = g
+    hn[p] = v
+    hpos[v] = p
+
+
+@njit(cache=True, inline="always")
+def _decrease(hf, hg, hn, hpos, size, p, f, g, v):
+    """Give v (at slot p) the key (f, g) with a smaller g.
+
+    f then normally drops and v goes up; if rounding left f unchanged, the
+    tie-break on g makes the key later and v goes down instead.
+    """
+    if _before(hf[p], hg[p], f, g):
+        _sift_down(hf, hg, hn, hpos, size, p, f, g, v)
+    else:
+        _sift_up(hf, hg, hn, hpos, p, f, g, v)
 
 
 @njit(cache=True, inline="always")
@@ -99,92 +125,115 @@ def _octile(dx, dy, dz):
 
 
 @njit(cache=True, inline="always")
-def _heuristic(i, j, k, cell, goal, octile, kappa):
-    dx = i * cell[0] - goal[0]
-    dy = j * cell[1] - goal[1]
-    dz = k * cell[2] - goal[2]
+def _heuristic(dx, dy, dz, c0, octile, kappa):
+    """h of a node at (dx, dy, dz) metres from the goal."""
     if octile:
-        return max(0.0, cell[0] * _octile(dx / cell[0], dy / cell[0], dz / cell[0]) - kappa)
+        return max(0.0, c0 * _octile(dx / c0, dy / c0, dz / c0) - kappa)
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True)
-def _astar_kernel(edge_ok, offsets, dir_len, shape, cell, start_nodes, start_cost, goal_nodes, goal_cost,
-                  goal, weight, octile, kappa):
+def _astar_kernel(edge_ok, offsets, directions, dir_len, shape, cell, start_nodes, start_cost, goal_nodes, goal_cost,
+                  goal, weight, octile, kappa, gval, parent, state):
+    """A* from the virtual start to the virtual sink (node N).
+
+    gval (N+1,) float64, parent (N+1,) int and state (N+1,) uint8 must come in
+    zeroed; they are the per-node workspace (see the module docstring).
+    """
     n = edge_ok.shape[0]
     nm = edge_ok.shape[1]
     ny = shape[1]
     nz = shape[2]
+    nyz = ny * nz
     sink = n
-    gval = np.full(n + 1, np.inf)
-    parent = np.full(n + 1, -1, dtype=np.int64)
-    closed = np.zeros(n + 1, dtype=np.bool_)
-    to_goal = np.full(n, np.inf)
-    for t in range(goal_nodes.shape[0]):
-        to_goal[goal_nodes[t]] = goal_cost[t]
-    cap = 1024
-    hf = np.empty(cap)
-    hg = np.empty(cap)
-    hn = np.empty(cap, dtype=np.int64)
+    # the heap: at most one entry per node; np.empty touches no page until used
+    hpos = np.empty_like(parent)
+    hn = np.empty_like(parent)
+    hf = np.empty(n + 1)
+    hg = np.empty(n + 1)
     size = 0
+    c0 = cell[0]
+    c1 = cell[1]
+    c2 = cell[2]
+    gx = goal[0]
+    gy = goal[1]
+    gz = goal[2]
+    di = directions[:, 0].copy()
+    dj = directions[:, 1].copy()
+    dk = directions[:, 2].copy()
+    for t in range(goal_nodes.shape[0]):
+        state[goal_nodes[t]] |= 4
     for t in range(start_nodes.shape[0]):
         s = start_nodes[t]
-        if start_cost[t] < gval[s]:
-            gval[s] = start_cost[t]
-            parent[s] = -2  # reached from the start
-    for t in range(start_nodes.shape[0]):
-        s = start_nodes[t]
-        i = s // (ny * nz)
+        g = start_cost[t]
+        st = state[s]
+        if (st & 1) and not (g < gval[s]):
+            continue
+        gval[s] = g
+        parent[s] = -2  # reached from the start
+        i = s // nyz
         j = (s // nz) % ny
         k = s % nz
-        h = _heuristic(i, j, k, cell, goal, octile, kappa)
-        if size >= cap:
-            cap *= 2
-            hf = np.concatenate((hf, np.empty(cap - hf.shape[0])))
-            hg = np.concatenate((hg, np.empty(cap - hg.shape[0])))
-            hn = np.concatenate((hn, np.empty(cap - hn.shape[0], dtype=np.int64)))
-        size = _push(hf, hg, hn, size, gval[s] + weight * h, gval[s], s)
+        f = g + weight * _heuristic(i * c0 - gx, j * c1 - gy, k * c2 - gz, c0, octile, kappa)
+        if st & 1:
+            _decrease(hf, hg, hn, hpos, size, hpos[s], f, g, s)
+        else:
+            state[s] = st | 1
+            size += 1
+            _sift_up(hf, hg, hn, hpos, size - 1, f, g, s)
     expanded = 0
+    found = False
     while size > 0:
-        f, g, u, size = _pop(hf, hg, hn, size)
-        if closed[u] or g > gval[u]:
-            continue
-        closed[u] = True
+        u = hn[0]
+        g = hg[0]
+        size -= 1
+        if size > 0:
+            # the last entry goes down from the root's hole
+            _sift_down(hf, hg, hn, hpos, size, 0, hf[size], hg[size], hn[size])
         if u == sink:
+            found = True
             break
+        su = state[u] | 2
+        state[u] = su
         expanded += 1
-        if to_goal[u] < np.inf:
-            ng = g + to_goal[u]
-            if ng < gval[sink]:
-                gval[sink] = ng
-                parent[sink] = u
-                if size + 1 >= cap:
-                    cap *= 2
-                    hf = np.concatenate((hf, np.empty(cap - hf.shape[0])))
-                    hg = np.concatenate((hg, np.empty(cap - hg.shape[0])))
-                    hn = np.concatenate((hn, np.empty(cap - hn.shape[0], dtype=np.int64)))
-                size = _push(hf, hg, hn, size, ng, ng, sink)
+        if su & 4:
+            for t in range(goal_nodes.shape[0]):
+                if goal_nodes[t] != u:
+                    continue
+                ng = g + goal_cost[t]
+                ss = state[sink]
+                if (ss & 1) == 0 or ng < gval[sink]:
+                    gval[sink] = ng
+                    parent[sink] = u
+                    if ss & 1:
+                        _decrease(hf, hg, hn, hpos, size, hpos[sink], ng, ng, sink)
+                    else:
+                        state[sink] = ss | 1
+                        size += 1
+                        _sift_up(hf, hg, hn, hpos, size - 1, ng, ng, sink)
+        ui = u // nyz
+        uj = (u // nz) % ny
+        uk = u % nz
         for m in range(nm):
             if not edge_ok[u, m]:
                 continue
             v = u + offsets[m]
-            if closed[v]:
+            sv = state[v]
+            if sv & 2:
                 continue
             ng = g + dir_len[m]
-            if ng < gval[v]:
-                gval[v] = ng
-                parent[v] = u
-                i = v // (ny * nz)
-                j = (v // nz) % ny
-                k = v % nz
-                h = _heuristic(i, j, k, cell, goal, octile, kappa)
-                if size + 1 >= cap:
-                    cap *= 2
-                    hf = np.concatenate((hf, np.empty(cap - hf.shape[0])))
-                    hg = np.concatenate((hg, np.empty(cap - hg.shape[0])))
-                    hn = np.concatenate((hn, np.empty(cap - hn.shape[0], dtype=np.int64)))
-                size = _push(hf, hg, hn, size, ng + weight * h, ng, v)
-    if not closed[sink]:
+            if (sv & 1) and not (ng < gval[v]):
+                continue
+            gval[v] = ng
+            parent[v] = u
+            h = _heuristic((ui + di[m]) * c0 - gx, (uj + dj[m]) * c1 - gy, (uk + dk[m]) * c2 - gz, c0, octile, kappa)
+            if sv & 1:
+                _decrease(hf, hg, hn, hpos, size, hpos[v], ng + weight * h, ng, v)  # v's slot is the hole
+            else:
+                state[v] = sv | 1
+                size += 1
+                _sift_up(hf, hg, hn, hpos, size - 1, ng + weight * h, ng, v)
+    if not found:
         return np.empty(0, dtype=np.int64), np.inf, expanded
     # walk back from the node that reached the sink
     count = 0
@@ -224,9 +273,19 @@ def astar_nodes(graph, weight: float = 1.0, heuristic: str = "auto") -> tuple[np
         a = np.sort(np.abs(link) / cell[0], axis=1)[:, ::-1]
         octn = cell[0] * ((a[:, 0] - a[:, 1]) + np.sqrt(2) * (a[:, 1] - a[:, 2]) + np.sqrt(3) * a[:, 2])
         kappa = float(max(0.0, (octn - np.linalg.norm(link, axis=1)).max())) * (1 + 1e-12) + 1e-9
+    n = int(graph.n_nodes)
     shape = np.asarray(graph.grid.shape, dtype=np.int64)
-    return _astar_kernel(graph.edge_ok, graph.offsets, graph.dir_len_m.astype(np.float64), shape,
-                         np.asarray(graph.grid.cell_m, dtype=np.float64), graph.start_nodes.astype(np.int64),
-                         graph.start_cost_m.astype(np.float64), graph.goal_nodes.astype(np.int64),
-                         graph.goal_cost_m.astype(np.float64), np.asarray(graph.goal, dtype=np.float64),
-                         float(weight), use_octile, kappa)
+    # zeroed by calloc: untouched pages cost nothing (see the module docstring)
+    idx = np.int32 if n + 2 < 2**31 else np.int64
+    gval = np.zeros(n + 1, dtype=np.float64)
+    parent = np.zeros(n + 1, dtype=idx)
+    state = np.zeros(n + 1, dtype=np.uint8)
+    edge_ok = graph.edge_ok if graph.edge_ok.flags.c_contiguous else np.ascontiguousarray(graph.edge_ok)
+    return _astar_kernel(edge_ok, np.asarray(graph.offsets, dtype=np.int64),
+                         np.ascontiguousarray(graph.directions, dtype=np.int64),
+                         np.asarray(graph.dir_len_m, dtype=np.float64), shape, cell,
+                         np.asarray(graph.start_nodes, dtype=np.int64),
+                         np.asarray(graph.start_cost_m, dtype=np.float64),
+                         np.asarray(graph.goal_nodes, dtype=np.int64), np.asarray(graph.goal_cost_m, dtype=np.float64),
+                         np.asarray(graph.goal, dtype=np.float64), float(weight), bool(use_octile), float(kappa),
+                         gval, parent, state)

@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 from scipy.ndimage import maximum_filter
 
-from .terrain import Terrain, _height_one, _surface_distance
+from .terrain import _N_MAX, Terrain, _height_one, _surface_distance
 
 __all__ = ["ClearanceModel", "PathCheck", "FclTerrain", "check_path"]
 
@@ -68,7 +68,10 @@ def _value_one(base, peaks, px, py, pz, need, gx0, gy0, gdx, gloc, reach, gglob,
     mag = abs(gap)
     if mag == 0.0:
         return 0.0
-    d = _surface_distance(base, peaks, px, py, pz, min(mag, cap), ex.shape[0], ex, ey)
+    # Only whether the clearance reaches `need` matters here: a surface point
+    # closer than that lies within `need` horizontally, so the search disc is
+    # no wider (a farther nearest point makes the value >= need, as required).
+    d = _surface_distance(base, peaks, px, py, pz, min(mag, need + 1.0, cap), 5, ex, ey)
     d = min(d, mag)
     return d if gap > 0.0 else -d
 
@@ -77,8 +80,8 @@ def _value_one(base, peaks, px, py, pz, need, gx0, gy0, gdx, gloc, reach, gglob,
 def _node_values(base, peaks, points, need, gx0, gy0, gdx, gloc, reach, gglob, margin, cap):
     n = points.shape[0]
     out = np.empty(n)
-    ex = np.empty((5, peaks.shape[0]))
-    ey = np.empty((5, peaks.shape[0]))
+    ex = np.empty((_N_MAX, peaks.shape[0]))
+    ey = np.empty((_N_MAX, peaks.shape[0]))
     for k in range(n):
         out[k] = _value_one(base, peaks, points[k, 0], points[k, 1], points[k, 2], need,
                             gx0, gy0, gdx, gloc, reach, gglob, margin, ex, ey, cap)
@@ -91,8 +94,8 @@ def _certify_kernel(base, peaks, a, b, va, vb, exact_ends, clearance, resolution
     """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free?"""
     ne = a.shape[0]
     ok = np.zeros(ne, dtype=np.bool_)
-    ex = np.empty((5, peaks.shape[0]))
-    ey = np.empty((5, peaks.shape[0]))
+    ex = np.empty((_N_MAX, peaks.shape[0]))
+    ey = np.empty((_N_MAX, peaks.shape[0]))
     # explicit stack of sub-segments: start point, end point, their values
     st = np.empty((128, 8))
     for e in range(ne):

@@ -83,8 +83,10 @@ def planner_descriptions() -> dict[str, str]:
 
 
 def _load_builtin() -> None:
-    # Planners living in other modules register themselves on import.
-    from . import aco  # noqa: F401
+    # Planners living in other modules register themselves on import. The
+    # OMPL planners are always registered; ompl itself is imported only when
+    # one of them runs (it is the optional extra acoplan[ompl]).
+    from . import aco, ompl_planners  # noqa: F401
 
 
 class GraphCache:

@@ -63,6 +63,9 @@ def _height_derivs_one(base, peaks, x, y):
     return h, hx, hy, hxx, hxy, hyy
 
 
+# Largest stencil side (see _surface_distance); work buffers are this big.
+_N_MAX = 41
+
 # A peak whose normalised distance from the search disc exceeds this adds less
 # than h * exp(-30) ~ 1e-13 h to any height there: dropped from the search.
 _PRUNE2 = 30.0
@@ -81,10 +84,18 @@ def _surface_distance(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey):
             keep[m] = i
             m += 1
     peaks = all_peaks[keep[:m]]
+    # The stencil must be fine against the narrowest peak in reach, or Newton
+    # may start in the basin of a farther surface point: spacing <= width / 8
+    # (at least n_stencil points a side, at most _N_MAX).
+    wmin = np.inf
+    for i in range(m):
+        wmin = min(wmin, peaks[i, 3], peaks[i, 4])
+    n = n_stencil
+    if m > 0:
+        n = max(n_stencil, min(_N_MAX, int(math.ceil(2.0 * radius / (wmin / 8.0))) + 1))
     best = np.inf
     bu = px
     bv = py
-    n = n_stencil
     npk = peaks.shape[0]
     # Separable stencil: the peak model factorises in x and y, so n x n samples
     # cost 2 n P exponentials instead of n^2 P.
@@ -155,8 +166,8 @@ def _surface_distance(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey):
 def _clearance_kernel(base, peaks, points, cap, n_stencil):
     n = points.shape[0]
     out = np.empty(n)
-    ex = np.empty((n_stencil, peaks.shape[0]))
-    ey = np.empty((n_stencil, peaks.shape[0]))
+    ex = np.empty((_N_MAX, peaks.shape[0]))
+    ey = np.empty((_N_MAX, peaks.shape[0]))
     for k in range(n):
         px = points[k, 0]
         py = points[k, 1]

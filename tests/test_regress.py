@@ -68,7 +68,7 @@ def test_stored_baselines_pass(stored):
         subjects = set(res["metrics"])
         import acoplan
 
-        assert set(acoplan.planners()) <= subjects
+        assert {p for p in acoplan.planners() if not p.startswith("ompl")} <= subjects
         assert {"spline(aco-proposed)", "spline(astar)", "refine(astar)", "refine(aco-proposed)"} <= subjects
 
 

@@ -151,3 +151,13 @@ def test_spline_that_cuts_into_terrain_is_reported():
     assert "NOT collision-free" in res.message and "segment" in res.message
     # the samples are reported as they are, not pushed out of the ground
     assert res.samples_m[:, 2].min() < 500.0
+
+
+def test_acoplan_never_imports_trajopt_or_drake():
+    import subprocess
+    import sys
+
+    code = ("import sys, acoplan, acoplan.smoothing, acoplan.collision, acoplan.metrics; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('trajopt', 'pydrake')]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))

@@ -1,0 +1,622 @@
+"""OMPL's geometric planners as acoplan planners, on the scenario's own collision model.
+
+Registered names (:func:`acoplan.plan`):
+
+=========================  ====================================================================
+``ompl-rrtstar``           RRT* (asymptotically optimal, anytime)
+``ompl-bitstar``           BIT*, Batch Informed Trees (asymptotically optimal, anytime)
+``ompl-informedrrtstar``   Informed RRT*
+``ompl-sorrtstar``         Sorted RRT*
+``ompl-aorrtc``            AORRTC, asymptotically optimal RRT-Connect (new in OMPL 2)
+``ompl-rrtconnect``        RRT-Connect: returns its first solution (not optimising)
+``ompl-prmstar``           PRM* (multi-threaded roadmap, see "Determinism")
+``ompl-fmt``               FMT*, a fixed number of samples (``planner_options={"NumSamples": n}``)
+``ompl-bfmt``              bidirectional FMT*
+``ompl``                   any geometric planner of the installed bindings by name:
+                           ``plan(sc, "ompl", planner_name="PRM*")`` (case-insensitive,
+                           ``*`` = ``star``: "RRT*", "rrtstar", "BITstar", "KPIECE1", ...)
+=========================  ====================================================================
+
+The names are registered whether or not ``ompl`` is installed, and ompl is only
+imported when one of them is called. Without it the call raises
+:class:`OmplNotInstalledError` (an ``ImportError``) saying
+``install the ompl extra: pip install 'acoplan[ompl]'``.
+ompl 2.0.1's Python bindings expose AORRTC, BFMT, BITstar, BKPIECE1, FMT,
+InformedRRTstar, KPIECE1, LBKPIECE1, PRM, PRMstar, RRT, RRTConnect, RRTstar and
+SORRTstar; OMPL planners they do not bind (LBTRRT, ABITstar, AITstar, EITstar,
+LazyPRM*, SPARS, ...) get a ValueError saying so, as does any unknown name.
+
+The problem
+-----------
+* State space: ``RealVectorStateSpace(3)`` with bounds [0, size] per axis: the
+  scenario's world box. Start and goal are the mission's.
+* State validity = the scenario's clearance model (:func:`acoplan.collision.scenario_model`):
+  free when the Euclidean distance to the terrain is at least ``clearance_m``,
+  exactly ``ClearanceModel.points_free``.
+* Motions are checked by a Python subclass of ``ompl.base.MotionValidator``
+  (the nanobind bindings allow it; ``SpaceInformation.setMotionValidator``), whose
+  ``checkMotion`` is ``ClearanceModel.segments_free``: certified for the whole
+  segment, not sampled at a resolution. OMPL's bindings serve the
+  ``checkMotion(s1, s2, lastValid)`` overload (KPIECE family) by the two-argument
+  one and leave ``lastValid`` as the caller set it, so those planners discard a
+  partly valid motion instead of keeping its valid prefix: slower, never unsafe.
+* For speed both checks call the model's compiled kernels directly with scalar
+  arguments (``_point_free``, ``_segment_free`` below: 1.6 and 4.8 us per call
+  from Python against 9.8 and 17 us through ``points_free``/``segments_free`` on
+  (1, 3) arrays). They pass the kernels exactly the arguments the model's methods
+  pass, so the verdicts are identical (``tests/test_ompl.py`` compares them on
+  random points and segments); ``fast_checks=False`` uses the public methods.
+  The point check also rejects points outside the world box.
+* Objective: path length (``PathLengthOptimizationObjective``; its cost threshold
+  is left at 0, so anytime planners use the whole budget).
+* Units: OMPL works in kilometres (bounds [0, size / 1000]); every check converts
+  its states back to metres, and the result, the history and the info are in
+  metres. ompl 2.0.1's AORRTC segfaults in state spaces a few hundred units
+  across (a 10 km world in metres); the other planners are scale-invariant.
+  ``planner_options`` (``{"Range": 500.0, "GoalBias": 0.1, "NumSamples": 5000}``,
+  OMPL setter names without "set", case-insensitive) are passed to the planner's
+  setters, with Range in metres and FreeSpaceVolume in m^3 converted.
+* Whatever the planner returned is re-verified before it is returned: first and
+  last states are set to start and goal exactly (OMPL's goal is a GoalState at
+  threshold 2.2e-16, so this moves nothing measurable), then every segment goes
+  through ``segments_free`` again and every point through the world-box test. A
+  path that fails (never seen; it would be a bug) is not repaired: the result is
+  status "error" with the failing segment in the message.
+* When the straight segment start -> goal is free it is returned at once
+  (status success, no OMPL run), as the graph planners do.
+
+Budget and termination
+----------------------
+``time_s`` (default 1.0 s) is a wall-clock budget for the planner's solve;
+``max_iterations`` stops after that many planner iterations (``numIterations()``
+for RRT*, Informed/Sorted RRT* and BIT*; for planners without that counter, the
+number of termination-condition checks, which OMPL makes once per loop
+iteration). Either may be None, not both; with both, whichever comes first.
+PRM and PRM* take ``time_s`` only: their roadmap thread evaluates the
+termination condition too, and a Python one deadlocks them, so they get OMPL's
+own timer (and no anytime trace: their history is the final cost).
+Planners that stop on their own (RRT-Connect at its first solution, FMT* after
+its samples) may end earlier. ``info["terminated_by"]`` says which ended it.
+
+Determinism. OMPL draws from one process-wide seed generator: each call seeds it
+with ``RNG.setSeed`` (a number drawn from ``numpy.random.default_rng(seed)``, as
+the ACO planners do), which in ompl 2.0.1 re-seeds the generator even after
+sampling started (it logs an error saying otherwise; that message is suppressed).
+So the same seed gives the same path **when the run is stopped by
+``max_iterations`` with ``time_s=None``** and the planner is single-threaded.
+Under a wall-clock budget the number of iterations depends on the machine's
+speed and load, so the same seed gives different paths. PRM and PRM* grow their
+roadmap in a second thread and are not reproducible either way.
+
+Simplification (``simplify=True``, default): OMPL's ``PathSimplifier.simplify``
+(shortcutting, B-spline smoothing, vertex reduction) using the same validity
+checker and motion validator, at least one pass and at most ``simplify_s``
+seconds (default 1.0; it normally converges well before). ``length_m`` is the
+simplified length; ``info["planner_best_m"]`` the planner's own best cost.
+With ``simplify=False`` the planner's path is returned as it is.
+
+Result
+------
+``history`` is the anytime best-cost progression of the planner: one dict per
+improvement, ``{"time_s", "best_cost_m", "iteration"}`` (seconds since the solve
+started, the best path cost so far, the planner's iteration counter or None),
+strictly decreasing in cost. It is sampled in the termination condition, which
+OMPL evaluates once per iteration, from ``bestCost()`` for planners that have it
+(RRT*, Informed/Sorted RRT*, BIT*, AORRTC) and from the problem definition's
+solutions otherwise (planners that only publish at the end then have one entry).
+ompl 2.0.1 cannot bind ``getPlannerProgressProperties`` or the intermediate
+solution callback, hence this route. ``iterations`` is the iteration at which the
+final best was first seen (the project's "optimal iteration"), None without an
+iteration counter. ``time_s`` covers setup, solve, simplification and
+verification; ``graph_time_s`` the clearance model (cached per scenario) and the
+one-off compilation of the check kernels. ``info``: ``ompl_planner``,
+``ompl_version``, ``time_budget_s``, ``max_iterations``, ``terminated_by``,
+``iterations_run``, ``iteration_source``, ``states`` (vertices in the planner's
+graph; None for BIT*, whose ``getPlannerData`` leaks in C++), ``path_states``, ``state_checks``, ``motion_checks``, ``solve_s``,
+``simplify_s``, ``planner_best_m``, ``simplified``, ``ompl_status``, ``ompl_seed``,
+``fast_checks``, ``planner_options``.
+
+Output. OMPL's console log is switched off for the call (``verbose=True`` keeps
+it; its numbers are in OMPL's kilometres). nanobind prints "leaked instances" warnings at interpreter exit for OMPL
+objects still alive then; the bindings offer no switch for it, so this module
+never keeps an OMPL object beyond the call (no module-level OMPL state, and no
+reference cycle through C++: the callbacks hold only numpy arrays and counters).
+Users' own long-lived OMPL objects are theirs.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+
+import numpy as np
+from numba import njit
+
+from .collision import _certify_kernel, _value_one, scenario_model
+from .planning import GraphCache, PlanResult, _no_path, register_planner
+
+__all__ = [
+    "OMPL_PLANNERS", "OmplNotInstalledError", "INSTALL_HINT", "ompl_available", "ompl_planner_names",
+    "resolve_planner_name", "plan_ompl",
+]
+
+INSTALL_HINT = "install the ompl extra: pip install 'acoplan[ompl]'"
+
+# registry suffix -> (OMPL class in ompl.geometric, description)
+OMPL_PLANNERS: dict[str, tuple[str, str]] = {
+    "rrtstar": ("RRTstar", "OMPL RRT* (anytime, asymptotically optimal) on the scenario's clearance model"),
+    "bitstar": ("BITstar", "OMPL BIT*, Batch Informed Trees (anytime, asymptotically optimal)"),
+    "informedrrtstar": ("InformedRRTstar", "OMPL Informed RRT* (anytime, asymptotically optimal)"),
+    "sorrtstar": ("SORRTstar", "OMPL Sorted RRT* (anytime, asymptotically optimal)"),
+    "aorrtc": ("AORRTC", "OMPL AORRTC, asymptotically optimal RRT-Connect (anytime)"),
+    "rrtconnect": ("RRTConnect", "OMPL RRT-Connect: first solution, not optimising"),
+    "prmstar": ("PRMstar", "OMPL PRM* (multi-threaded roadmap: not reproducible)"),
+    "fmt": ("FMT", "OMPL FMT*: a fixed number of samples (planner_options NumSamples)"),
+    "bfmt": ("BFMT", "OMPL bidirectional FMT*"),
+}
+
+# OMPL planners (C++) that ompl 2.0.1's Python bindings do not expose: named in the error.
+_UNBOUND = {
+    "lbtrrt": "LBTRRT", "abitstar": "ABITstar", "aitstar": "AITstar", "eitstar": "EITstar",
+    "eirmstar": "EIRMstar", "lazyprm": "LazyPRM", "lazyprmstar": "LazyPRMstar", "lazylbtrrt": "LazyLBTRRT",
+    "lazyrrt": "LazyRRT", "trrt": "TRRT", "bitrrt": "BiTRRT", "rrtxstatic": "RRTXstatic",
+    "rrtsharp": "RRTsharp", "spars": "SPARS", "spars2": "SPARStwo", "sparstwo": "SPARStwo", "est": "EST",
+    "biest": "BiEST", "projest": "ProjEST", "sbl": "SBL", "stride": "STRIDE", "pdst": "PDST",
+    "cforest": "CForest", "lazyinformedrrtstar": "LazyInformedRRTstar", "qrrt": "QRRT", "qmp": "QMP",
+}
+_ALIASES = {"fmtstar": "fmt", "bfmtstar": "bfmt"}
+# Planners that call the termination condition from a second thread (see _solve).
+_THREADED = frozenset({"PRM", "PRMstar"})
+# OMPL plans in kilometres: AORRTC (ompl 2.0.1) segfaults in state spaces whose
+# extent is a few hundred units or more ("AOXRRTConnect: Failed to find any
+# neighbours for a state"), which a 10 km world in metres is. Every other planner
+# here is scale-invariant; states are converted to metres for every check.
+_UNIT_M = 1000.0
+# Planner options given in metres (m^power) and passed to OMPL in its kilometres.
+_LENGTH_OPTIONS = {"range": 1, "freespacevolume": 3}
+# BITstar.getPlannerData leaks the SpaceInformation in C++ (nanobind then reports it
+# at exit), so BIT*'s info["states"] is None.
+_PLANNER_DATA_LEAKS = frozenset({"BITstar"})
+
+
+class OmplNotInstalledError(ImportError):
+    """An OMPL planner was called but the ``ompl`` package cannot be imported."""
+
+
+def _import_ompl():
+    try:
+        from ompl import base as ob  # noqa: F401
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError as exc:  # not installed, or a broken install
+        raise OmplNotInstalledError(
+            f"the OMPL planners need the 'ompl' package, which cannot be imported ({exc}); {INSTALL_HINT}"
+        ) from exc
+    return ob, og, ou
+
+
+def ompl_available() -> bool:
+    """Can the ``ompl`` package be imported?"""
+    try:
+        _import_ompl()
+    except OmplNotInstalledError:
+        return False
+    return True
+
+
+def _ompl_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ompl")
+    except PackageNotFoundError:  # pragma: no cover - ompl importable without metadata
+        return "unknown"
+
+
+def ompl_planner_names() -> list[str]:
+    """The geometric planner classes the installed ompl bindings expose (e.g. 'RRTstar')."""
+    ob, og, _ = _import_ompl()
+    out = []
+    for name in dir(og):
+        obj = getattr(og, name)
+        if isinstance(obj, type) and issubclass(obj, ob.Planner) and obj is not ob.Planner:
+            out.append(name)
+    return sorted(out)
+
+
+def _normalise(name: str) -> str:
+    key = name.strip().lower().replace("*", "star")
+    if key.startswith("ompl-") or key.startswith("ompl_"):
+        key = key[5:]
+    key = re.sub(r"[\s_\-]", "", key)
+    return _ALIASES.get(key, key)
+
+
+def resolve_planner_name(name: str) -> str:
+    """The OMPL class name for a user's planner name ("PRM*" -> "PRMstar"), or a ValueError."""
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"planner_name must be a non-empty string, got {name!r}")
+    avail = ompl_planner_names()
+    by_key = {_normalise(n): n for n in avail}
+    key = _normalise(name)
+    if key in by_key:
+        return by_key[key]
+    if key in _UNBOUND:
+        raise ValueError(
+            f"OMPL planner {name!r} ({_UNBOUND[key]}) is not exposed by the installed ompl {_ompl_version()} "
+            f"Python bindings; available: {', '.join(avail)}")
+    raise ValueError(f"unknown OMPL planner {name!r}; available: {', '.join(avail)} "
+                     "(case-insensitive, '*' may stand for 'star')")
+
+
+# ----------------------------------------------------------------------------- checks
+# prm layout: base, clearance, gx0, gy0, raster, gglob, margin, cap, resolution, size x, y, z
+@njit(cache=True)
+def _point_free(x, y, z, prm, peaks, gloc, reach):
+    """ClearanceModel.points_free for one point, and inside the world box."""
+    # the box with check_path's 1e-6 m tolerance (states come back from kilometres)
+    if not (-1e-6 <= x <= prm[9] + 1e-6 and -1e-6 <= y <= prm[10] + 1e-6 and -1e-6 <= z <= prm[11] + 1e-6):
+        return False
+    ex = np.empty((5, peaks.shape[0]))
+    ey = np.empty((5, peaks.shape[0]))
+    c = prm[1]
+    v = _value_one(prm[0], peaks, x, y, z, c, prm[2], prm[3], prm[4], gloc, reach, prm[5], prm[6], ex, ey,
+                   prm[7])
+    return v >= c
+
+
+@njit(cache=True)
+def _segment_free(ax, ay, az, bx, by, bz, prm, peaks, gloc, reach):
+    """ClearanceModel.segments_free for one segment (certified)."""
+    a = np.empty((1, 3))
+    b = np.empty((1, 3))
+    a[0, 0] = ax
+    a[0, 1] = ay
+    a[0, 2] = az
+    b[0, 0] = bx
+    b[0, 1] = by
+    b[0, 2] = bz
+    va = np.full(1, -np.inf)
+    vb = np.full(1, -np.inf)
+    ok = _certify_kernel(prm[0], peaks, a, b, va, vb, False, prm[1], prm[8], prm[2], prm[3], prm[4], gloc, reach,
+                         prm[5], prm[6], prm[7])
+    return ok[0]
+
+
+def _kernel_args(model, size):
+    """The arguments ClearanceModel.values / segments_free pass to the kernels, packed."""
+    gx0, gy0, raster, gloc, reach, gglob, margin = model._args()
+    prm = np.array([model.terrain.base_m, model.clearance_m, gx0, gy0, raster, gglob, margin,
+                    max(4 * model.reach_m, 1.0), model.resolution_m, size[0], size[1], size[2]], dtype=np.float64)
+    return prm, model.terrain.peaks, gloc, reach
+
+
+def _make_checks(model, size, fast: bool):
+    """(point_ok(x, y, z), segment_ok(a..., b...)) Python callables."""
+    if fast:
+        prm, peaks, gloc, reach = _kernel_args(model, size)
+
+        def point_ok(x, y, z):
+            return _point_free(x, y, z, prm, peaks, gloc, reach)
+
+        def segment_ok(ax, ay, az, bx, by, bz):
+            return _segment_free(ax, ay, az, bx, by, bz, prm, peaks, gloc, reach)
+
+        return point_ok, segment_ok
+    hi = np.asarray(size, dtype=float) + 1e-6
+
+    def point_ok(x, y, z):
+        if not (-1e-6 <= x <= hi[0] and -1e-6 <= y <= hi[1] and -1e-6 <= z <= hi[2]):
+            return False
+        return bool(model.points_free(np.array([[x, y, z]]))[0])
+
+    def segment_ok(ax, ay, az, bx, by, bz):
+        return bool(model.segments_free(np.array([[ax, ay, az]]), np.array([[bx, by, bz]]))[0])
+
+    return point_ok, segment_ok
+
+
+# ----------------------------------------------------------------------------- planning
+def _polyline_length(p: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def _apply_planner_options(planner, options: dict) -> dict:
+    setters = {n[3:].lower(): n for n in dir(planner) if n.startswith("set") and len(n) > 3}
+    applied = {}
+    for key, val in options.items():
+        k = str(key)
+        k = k[3:] if k.lower().startswith("set") and k[3:].lower() in setters else k
+        name = setters.get(k.lower())
+        if name is None or name in ("setProblemDefinition", "setName"):
+            raise ValueError(f"{planner.getName()}: unknown planner option {key!r}; available: "
+                             f"{', '.join(sorted(s[3:] for s in setters.values() if s not in ('setProblemDefinition', 'setName')))}")
+        power = _LENGTH_OPTIONS.get(name[3:].lower(), 0)
+        try:
+            getattr(planner, name)(val / _UNIT_M**power if power else val)
+        except TypeError as exc:
+            raise ValueError(f"{planner.getName()}: option {key!r}={val!r} rejected: {exc}") from None
+        applied[name[3:]] = val
+    return applied
+
+
+def _check_options(time_s, max_iterations, simplify_s):
+    if time_s is not None:
+        if isinstance(time_s, bool) or not isinstance(time_s, (int, float)) or not (time_s > 0 and math.isfinite(time_s)):
+            raise ValueError(f"time_s must be a positive number of seconds or None, got {time_s!r}")
+    if max_iterations is not None:
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+            raise ValueError(f"max_iterations must be an integer >= 1 or None, got {max_iterations!r}")
+    if time_s is None and max_iterations is None:
+        raise ValueError("give time_s or max_iterations (or both): the planner needs a budget")
+    if isinstance(simplify_s, bool) or not isinstance(simplify_s, (int, float)) or not simplify_s > 0:
+        raise ValueError(f"simplify_s must be a positive number of seconds, got {simplify_s!r}")
+
+
+def plan_ompl(scenario, ompl_name: str, seed=None, *, registry_name: str | None = None, time_s: float | None = 1.0,
+              max_iterations: int | None = None, simplify: bool = True, simplify_s: float = 1.0,
+              planner_options: dict | None = None, fast_checks: bool = True, verbose: bool = False) -> PlanResult:
+    """Plan start -> goal with the OMPL geometric planner ``ompl_name`` (see the module docstring)."""
+    ob, og, ou = _import_ompl()
+    cls_name = resolve_planner_name(ompl_name)
+    _check_options(time_s, max_iterations, simplify_s)
+    if cls_name in _THREADED and (max_iterations is not None or time_s is None):
+        raise ValueError(f"{cls_name} grows its roadmap in a second thread: it takes a time budget only "
+                         f"(time_s, not max_iterations)")
+    planner_options = dict(planner_options or {})
+    name = registry_name or f"ompl-{cls_name.lower()}"
+
+    t_model = time.perf_counter()
+    model = scenario_model(scenario)
+    size = scenario.size
+    start, goal = scenario.start, scenario.goal
+    point_ok, segment_ok = _make_checks(model, size, bool(fast_checks))
+    point_ok(*start)  # compile / load the kernels outside the budget
+    segment_ok(*start, *goal)
+    graph_time = time.perf_counter() - t_model
+
+    rng = np.random.default_rng(seed)
+    ompl_seed = int(rng.integers(1, 2**31 - 1))  # OMPL ignores a seed of 0
+    info = {"ompl_planner": cls_name, "ompl_version": _ompl_version(), "time_budget_s": time_s,
+            "max_iterations": None if max_iterations is None else int(max_iterations), "ompl_seed": ompl_seed,
+            "fast_checks": bool(fast_checks)}
+    t0 = time.perf_counter()
+    if segment_ok(*start, *goal):
+        path = np.vstack([start, goal])
+        return PlanResult(path, float(np.linalg.norm(goal - start)), "success",
+                          "the straight segment start->goal is free (no OMPL run)", name,
+                          time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed,
+                          info={**info, "terminated_by": "straight-line", "states": 0})
+    for label, p in (("start", start), ("goal", goal)):
+        if not point_ok(*p):
+            return _no_path(name, f"the {label} {p.tolist()} is not free in the clearance model",
+                            time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed, info=info)
+
+    silenced = not verbose
+    ou.noOutputHandler()  # the seed message below is always suppressed
+    try:
+        ou.RNG.setSeed(ompl_seed)
+        if not silenced:
+            ou.restorePreviousOutputHandler()
+        res = _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, segment_ok,
+                     time_s, max_iterations, simplify, simplify_s, planner_options, info, t0, graph_time)
+    finally:
+        if silenced:
+            ou.restorePreviousOutputHandler()
+    return res
+
+
+def _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, segment_ok, time_s,
+           max_iterations, simplify, simplify_s, planner_options, info, t0, graph_time) -> PlanResult:
+    counts = [0, 0]  # state checks, motion checks
+
+    u = _UNIT_M
+
+    def valid(state):
+        counts[0] += 1
+        return point_ok(state[0] * u, state[1] * u, state[2] * u)
+
+    class _Motion(ob.MotionValidator):
+        def checkMotion(self, a, b):
+            counts[1] += 1
+            return segment_ok(a[0] * u, a[1] * u, a[2] * u, b[0] * u, b[1] * u, b[2] * u)
+
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i in range(3):
+        bounds.setLow(i, 0.0)
+        bounds.setHigh(i, float(size[i]) / u)
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(valid)
+    # The bindings make a MotionValidator keep the SpaceInformation it is built with
+    # alive, and si keeps its validator: built on si that cycle runs through C++, the
+    # garbage collector cannot see it, and nanobind reports it as leaked at exit. The
+    # base class only stores that pointer (our checkMotion never uses it), so a
+    # second SpaceInformation over the same space breaks the cycle.
+    si.setMotionValidator(_Motion(ob.SpaceInformation(space)))
+    si.setup()
+    s_start = space.allocState()
+    s_goal = space.allocState()
+    for i in range(3):
+        s_start[i] = float(start[i]) / u
+        s_goal[i] = float(goal[i]) / u
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(s_start, s_goal)
+    objective = ob.PathLengthOptimizationObjective(si)
+    pdef.setOptimizationObjective(objective)
+    planner = getattr(og, cls_name)(si)
+    info["planner_options"] = _apply_planner_options(planner, planner_options)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+
+    has_best = hasattr(planner, "bestCost")
+    has_iters = hasattr(planner, "numIterations")
+    info["iteration_source"] = "numIterations" if has_iters else "termination_checks"
+    trace: list[tuple[float, float, int | None]] = []
+    state = {"checks": 0, "best": math.inf, "n_sol": 0, "why": "planner"}
+    t_solve = time.perf_counter()
+    deadline = math.inf if time_s is None else t_solve + float(time_s)
+    cap = math.inf if max_iterations is None else int(max_iterations)
+
+    # The termination callback reaches the planner through ``box``, emptied after the
+    # solve: some planners (AORRTC) keep the termination condition, and a callback
+    # holding the planner would then be a reference cycle through C++ (see above).
+    box = {"planner": planner, "pdef": pdef}
+
+    def current_iteration():
+        return int(box["planner"].numIterations()) if has_iters else state["checks"]
+
+    def observe():
+        if has_best:
+            c = box["planner"].bestCost().value() * u
+        else:
+            pd_ = box["pdef"]
+            n = pd_.getSolutionCount()
+            if n == state["n_sol"] or not pd_.hasExactSolution():
+                return
+            state["n_sol"] = n
+            c = pd_.getSolutionPath().length() * u
+        if c < state["best"] and math.isfinite(c):
+            state["best"] = c
+            trace.append((time.perf_counter() - t_solve, float(c),
+                          int(box["planner"].numIterations()) if has_iters else None))
+
+    def stop():
+        state["checks"] += 1
+        observe()
+        if current_iteration() >= cap:
+            state["why"] = "iterations"
+            return True
+        if time.perf_counter() >= deadline:
+            state["why"] = "time"
+            return True
+        return False
+
+    if cls_name in _THREADED:
+        # A Python termination condition deadlocks these (it is evaluated from the
+        # roadmap thread too): OMPL's own timer, no anytime trace, no iteration cap.
+        ptc = ob.timedPlannerTerminationCondition(float(time_s))
+        state["why"] = "time"
+    else:
+        ptc = ob.PlannerTerminationCondition(stop)
+    try:
+        status = planner.solve(ptc)
+    finally:
+        iterations_run = None if cls_name in _THREADED else current_iteration()
+        box.clear()
+        del ptc
+    solve_s = time.perf_counter() - t_solve
+    if pdef.hasExactSolution():
+        # planners that publish only at the end (or after the last check)
+        c = pdef.getSolutionPath().length() * u
+        if c < state["best"]:
+            state["best"] = c
+            trace.append((solve_s, float(c), int(planner.numIterations()) if has_iters else None))
+    n_states = None
+    if cls_name not in _PLANNER_DATA_LEAKS:
+        pd = ob.PlannerData(si)
+        planner.getPlannerData(pd)
+        n_states = int(pd.numVertices())
+        del pd
+    info.update({"terminated_by": state["why"], "iterations_run": iterations_run, "states": n_states,
+                 "ompl_status": str(status), "solve_s": solve_s})
+    history = tuple({"time_s": t, "best_cost_m": c, "iteration": it} for t, c, it in trace)
+    it_best = trace[-1][2] if trace else None
+
+    def counts_info():
+        info["state_checks"], info["motion_checks"] = counts
+
+    if not pdef.hasExactSolution():
+        counts_info()
+        st = status.getStatus()
+        T = ob.PlannerStatus.PlannerStatusType
+        budget = "/".join(x for x in (f"{time_s} s" if time_s is not None else "",
+                                      f"{max_iterations} iterations" if max_iterations is not None else "") if x)
+        if st in (T.INVALID_START, T.INVALID_GOAL, T.UNRECOGNIZED_GOAL_TYPE, T.CRASH, T.ABORT, T.UNKNOWN):
+            return PlanResult(np.zeros((0, 3)), math.inf, "error", f"{cls_name}: OMPL status {status}", name,
+                              history=history, time_s=time.perf_counter() - t0, graph_time_s=graph_time,
+                              seed=seed, info=info)
+        extra = ""
+        if pdef.hasApproximateSolution():
+            extra = f"; its best approximate path ends {pdef.getSolutionDifference() * u:.1f} m from the goal"
+        runs = f"{iterations_run} iterations, " if iterations_run is not None else ""
+        return _no_path(name, f"{cls_name} found no path to the goal within the budget ({budget}, "
+                              f"{runs}status {status}){extra}",
+                        history=history, time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed,
+                        info=info)
+
+    path_g = pdef.getSolutionPath()
+    info["planner_best_m"] = float(path_g.length()) * u
+    t_simp = time.perf_counter()
+    if simplify:
+        ps = og.PathSimplifier(si, pdef.getGoal(), objective)
+        ps.simplify(path_g, ob.timedPlannerTerminationCondition(float(simplify_s)), True)
+        del ps
+    info["simplify_s"] = time.perf_counter() - t_simp
+    info["simplified"] = bool(simplify)
+    p = np.array([[s[0] * u, s[1] * u, s[2] * u] for s in path_g.getStates()], dtype=float)
+    counts_info()
+    del path_g
+
+    def fail(msg):
+        return PlanResult(np.zeros((0, 3)), math.inf, "error", msg, name, history=history,
+                          time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed, info=info)
+
+    if len(p) < 2 or np.linalg.norm(p[0] - start) > 1e-6 or np.linalg.norm(p[-1] - goal) > 1e-6:
+        return fail(f"{cls_name} returned a path that does not run start->goal "
+                    f"({len(p)} states; ends {p[-1].round(3).tolist() if len(p) else None})")
+    p[0] = start
+    p[-1] = goal
+    inside = bool(((p >= -1e-6) & (p <= size + 1e-6)).all())
+    p = np.clip(p, 0.0, size)  # round-off of the km -> m conversion at the bounds; verified below
+    seg_ok = model.segments_free(p[:-1], p[1:])
+    if not inside or not seg_ok.all():
+        bad = int(np.flatnonzero(~seg_ok)[0]) if not seg_ok.all() else -1
+        return fail(f"{cls_name} returned a path that fails re-verification: "
+                    + ("it leaves the world box" if not inside else
+                       f"segment {bad} {p[bad].round(1).tolist()} -> {p[bad + 1].round(1).tolist()} is not free"))
+    info["path_states"] = int(len(p))
+    length = _polyline_length(p)
+    runs = f"{iterations_run} iterations" if iterations_run is not None else "a roadmap"
+    msg = (f"{cls_name}: best of {runs} in {solve_s:.2f} s (stopped by {state['why']})"
+           + (f", simplified {info['planner_best_m']:.1f} -> {length:.1f} m" if simplify else ""))
+    return PlanResult(p, length, "success", msg, name, iterations=it_best, history=history,
+                      time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed, info=info)
+
+
+# ----------------------------------------------------------------------------- registry
+def _make(suffix: str, cls_name: str, description: str):
+    reg = f"ompl-{suffix}"
+
+    def planner(scenario, seed=None, graphs: GraphCache | None = None, time_s: float | None = 1.0,
+                max_iterations: int | None = None, simplify: bool = True, simplify_s: float = 1.0,
+                planner_options: dict | None = None, fast_checks: bool = True, verbose: bool = False) -> PlanResult:
+        return plan_ompl(scenario, cls_name, seed, registry_name=reg, time_s=time_s, max_iterations=max_iterations,
+                         simplify=simplify, simplify_s=simplify_s, planner_options=planner_options,
+                         fast_checks=fast_checks, verbose=verbose)
+
+    planner.__name__ = "_ompl_" + suffix
+    planner.__doc__ = description
+    return register_planner(reg, description + " (needs the ompl extra)")(planner)
+
+
+for _suffix, (_cls, _desc) in OMPL_PLANNERS.items():
+    globals()["_ompl_" + _suffix] = _make(_suffix, _cls, _desc)
+
+
+@register_planner("ompl", "Any OMPL geometric planner by name: plan(sc, 'ompl', planner_name='PRM*') "
+                          "(needs the ompl extra)")
+def _ompl_generic(scenario, seed=None, graphs: GraphCache | None = None, planner_name: str | None = None,
+                  time_s: float | None = 1.0, max_iterations: int | None = None, simplify: bool = True,
+                  simplify_s: float = 1.0, planner_options: dict | None = None, fast_checks: bool = True,
+                  verbose: bool = False) -> PlanResult:
+    """Any OMPL geometric planner by name."""
+    _import_ompl()
+    if planner_name is None:
+        raise ValueError("the 'ompl' planner needs planner_name=..., e.g. 'RRTstar', 'PRM*', 'KPIECE1'; "
+                         f"available: {', '.join(ompl_planner_names())}")
+    return plan_ompl(scenario, planner_name, seed, registry_name="ompl", time_s=time_s,
+                     max_iterations=max_iterations, simplify=simplify, simplify_s=simplify_s,
+                     planner_options=planner_options, fast_checks=fast_checks, verbose=verbose)

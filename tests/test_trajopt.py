@@ -1,0 +1,256 @@
+"""trajopt: Drake refinement of seed paths (SCP/OSQP and KTO backends).
+
+The assertions here recompute everything from ``(times_s, positions_m)`` with
+acoplan's terrain and plain numpy, independently of trajopt.check.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import acoplan
+from acoplan.metrics import discrete_curvature, resample_polyline
+from acoplan.scenario import Scenario
+from acoplan.smoothing import spline_path
+
+import trajopt
+from trajopt import Limits, RefineOptions, check_trajectory, refine, straight_line_seed, time_parametrize
+
+SMALL = {
+    "name": "trajopt-small",
+    "world": {"size_m": [4000.0, 4000.0, 1200.0], "cell_m": 100.0},
+    "terrain": {"base_m": 0.0, "peaks": [
+        {"x_m": 2000.0, "y_m": 2000.0, "h_m": 700.0, "sx_m": 450.0, "sy_m": 450.0},
+        {"x_m": 1100.0, "y_m": 2900.0, "h_m": 550.0, "sx_m": 350.0, "sy_m": 400.0},
+        {"x_m": 2900.0, "y_m": 1200.0, "h_m": 500.0, "sx_m": 400.0, "sy_m": 350.0}]},
+    "mission": {"start_m": [200.0, 200.0, 100.0], "goal_m": [3800.0, 3800.0, 120.0], "clearance_m": 30.0},
+    "vehicle": {"v_max_mps": 20.0, "a_max_mps2": 4.0, "min_turn_radius_m": 200.0},
+}
+
+
+@pytest.fixture(scope="module")
+def sc():
+    return Scenario.from_dict(SMALL)
+
+
+@pytest.fixture(scope="module")
+def astar_seed(sc):
+    res = acoplan.plan(sc, "astar")
+    assert res.success
+    return res.path
+
+
+@pytest.fixture(scope="module")
+def astar_traj(sc, astar_seed):
+    return refine(sc, astar_seed, limits=Limits.from_scenario(sc))
+
+
+def independent_check(sc, traj, tol=0.01):
+    """Everything from the samples alone, with acoplan's terrain and numpy."""
+    t, p = traj.times_s, traj.positions_m
+    assert np.all(np.diff(t) > 0) and t[0] == 0.0
+    np.testing.assert_array_equal(p[0], sc.start)
+    np.testing.assert_array_equal(p[-1], sc.goal)
+    assert np.linalg.norm(np.diff(p, axis=0), axis=1).max() <= 10.0 + 1e-9
+    # terrain: every <= 5 m along the sample polyline
+    dense = resample_polyline(p, 5.0)
+    assert (dense[:, 2] - sc.terrain.height(dense[:, 0], dense[:, 1])).min() >= sc.clearance_m
+    assert sc.terrain.clearance(dense).min() >= sc.clearance_m
+    assert acoplan.check_path(sc, p).collision_free
+    assert (dense >= 0).all() and (dense <= sc.size).all()
+    # kinematics by finite differences
+    dt = np.diff(t)
+    u = np.diff(p, axis=0) / dt[:, None]
+    assert np.linalg.norm(u, axis=1).max() <= sc.vehicle.v_max_mps * (1 + tol)
+    acc = 2 * (u[1:] - u[:-1]) / (dt[1:] + dt[:-1])[:, None]
+    assert np.linalg.norm(acc, axis=1).max() <= sc.vehicle.a_max_mps2 * (1 + tol)
+    assert discrete_curvature(p).max() <= 1.002 / sc.vehicle.min_turn_radius_m
+    # the reported arrays agree with the samples
+    assert np.linalg.norm(traj.velocities_mps, axis=1).max() <= sc.vehicle.v_max_mps * (1 + tol)
+    np.testing.assert_allclose(traj.velocities_mps[[0, -1]], 0.0, atol=1e-9)
+
+
+def test_limits_and_options():
+    lim = Limits(20.0, 4.0, 200.0, 50.0)
+    assert lim.replace(v_max_mps=5.0).v_max_mps == 5.0
+    with pytest.raises(ValueError):
+        Limits(-1.0, 4.0, 200.0, 50.0)
+    with pytest.raises(ValueError):
+        Limits(20.0, 4.0, float("nan"), 50.0)
+    with pytest.raises(ValueError):
+        RefineOptions(backend="foo")
+    with pytest.raises(ValueError):
+        RefineOptions(sample_spacing_m=20.0)
+    o = RefineOptions()
+    assert o.backend == "scp" and o.solver == "osqp" and o.margin_m > 0
+    with pytest.raises(Exception):
+        o.margin_m = 1.0  # frozen
+
+
+def test_straight_line_seed(sc):
+    s = straight_line_seed(sc, n=7)
+    assert s.shape == (7, 3)
+    np.testing.assert_array_equal(s[0], sc.start)
+    np.testing.assert_array_equal(s[-1], sc.goal)
+
+
+def test_astar_seed_refines_to_feasible(sc, astar_traj):
+    tr = astar_traj
+    assert tr.feasible, tr.message
+    assert tr.status == "success"
+    assert tr.backend == "scp"
+    independent_check(sc, tr)
+    m = tr.metrics
+    assert m.min_clearance_m >= sc.clearance_m
+    assert m.max_speed_mps <= 20.0 * 1.01 and m.max_accel_mps2 <= 4.0 * 1.01
+    assert m["length_m"] == m.length_m > np.linalg.norm(sc.goal - sc.start)
+    assert tr.iterations >= 1 and tr.solve_time_s > 0
+    # the vehicle starts and stops at rest: duration exceeds length / v_max
+    assert tr.duration_s > m.length_m / 20.0
+
+
+def test_refined_path_is_smoother_than_seed(sc, astar_seed, astar_traj):
+    seed_dense = resample_polyline(astar_seed, 5.0)
+    assert discrete_curvature(astar_traj.positions_m).max() < discrete_curvature(seed_dense).max()
+
+
+def test_sample_interpolation(astar_traj):
+    tr = astar_traj
+    np.testing.assert_allclose(tr.sample(tr.times_s), tr.positions_m, atol=1e-9)
+    mid = 0.5 * (tr.times_s[:-1] + tr.times_s[1:])
+    np.testing.assert_allclose(tr.sample(mid), 0.5 * (tr.positions_m[:-1] + tr.positions_m[1:]), atol=1e-9)
+    assert tr.sample(0.0).shape == (1, 3)
+    np.testing.assert_array_equal(tr.sample([-5.0, tr.duration_s + 5.0]), tr.positions_m[[0, -1]])
+    with pytest.raises(ValueError):
+        tr.sample([np.nan])
+
+
+def test_straight_seed_through_terrain(sc):
+    seed = straight_line_seed(sc, 40)
+    assert (sc.terrain.vertical_gap(seed) < 0).any()  # it really is buried
+    tr = refine(sc, seed)
+    assert isinstance(tr.status, str) and tr.message
+    if tr.feasible:
+        independent_check(sc, tr)
+    else:
+        assert tr.status.startswith("infeasible_") or tr.status in ("max_iterations", "solver_failed")
+
+
+def test_spline_and_partial_seeds(sc, astar_seed):
+    sp = spline_path(astar_seed, spacing_m=20.0).samples_m
+    tr = refine(sc, sp)
+    assert tr.feasible, tr.message
+    # a seed without its endpoints gets them added; the result still ends exactly
+    tr = refine(sc, astar_seed[3:-3])
+    np.testing.assert_array_equal(tr.positions_m[0], sc.start)
+    np.testing.assert_array_equal(tr.positions_m[-1], sc.goal)
+
+
+def test_impossible_turn_radius_is_a_status(sc, astar_seed):
+    lim = Limits.from_scenario(sc).replace(min_turn_radius_m=1e6)
+    tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))
+    assert not tr.feasible
+    assert tr.status in ("infeasible_curvature", "max_iterations")
+    assert "curvature" in tr.message and "radius" in tr.message
+
+
+def test_impossible_clearance_is_a_status(sc, astar_seed):
+    start_clr = float(sc.terrain.clearance(sc.start)[0])
+    lim = Limits.from_scenario(sc).replace(clearance_m=start_clr + 20.0)
+    tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))
+    assert not tr.feasible
+    assert tr.status in ("infeasible_clearance", "max_iterations")
+    assert "clearance" in tr.message
+
+
+def test_solver_failure_is_a_status(sc, astar_seed, monkeypatch):
+    import pydrake.solvers as ps
+
+    def boom(self, *a, **k):
+        raise RuntimeError("simulated solver crash")
+
+    monkeypatch.setattr(ps.OsqpSolver, "Solve", boom)
+    monkeypatch.setattr(ps.ClarabelSolver, "Solve", boom)
+    tr = refine(sc, astar_seed)
+    assert tr.status == "solver_failed"
+    assert not tr.feasible
+    assert "simulated solver crash" in tr.message
+
+
+def test_invalid_seed_is_a_status(sc):
+    for bad in (np.full((4, 3), np.nan), np.zeros((4, 2)), "nonsense"):
+        tr = refine(sc, bad)
+        assert tr.status == "invalid_seed" and not tr.feasible
+
+
+def test_fcl_distance_option(sc, astar_seed):
+    tr = refine(sc, astar_seed, options=RefineOptions(distance="fcl"))
+    assert tr.info["distance"] == "fcl"
+    assert tr.info["chord_error_m"] > 0
+    assert tr.feasible, tr.message
+    independent_check(sc, tr)
+
+
+def test_clarabel_solver_option(sc, astar_seed):
+    tr = refine(sc, astar_seed, options=RefineOptions(solver="clarabel"))
+    assert tr.feasible, tr.message
+    assert set(tr.info["solvers"]) == {"clarabel"}
+
+
+def test_kto_backend_small(sc, astar_seed):
+    tr = refine(sc, astar_seed, options=RefineOptions(backend="kto"))
+    assert tr.backend == "kto"
+    assert isinstance(tr.status, str) and tr.message
+    np.testing.assert_array_equal(tr.positions_m[0], sc.start)
+    np.testing.assert_array_equal(tr.positions_m[-1], sc.goal)
+    assert tr.feasible, tr.message
+    independent_check(sc, tr)
+
+
+def test_time_parametrize_straight_line():
+    L, v, a = 1000.0, 20.0, 4.0
+    p = np.column_stack([np.linspace(0.0, L, 201), np.zeros(201), np.zeros(201)])
+    t, speed, vel, acc = time_parametrize(p, v_max=v, a_max=a, safety=1.0)
+    assert speed[0] == 0.0 and speed[-1] == 0.0
+    assert speed.max() == pytest.approx(v)
+    # trapezoid: accelerate over v^2/(2a), cruise, decelerate
+    assert t[-1] == pytest.approx(L / v + v / a, rel=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(vel, axis=1), speed)
+
+
+def test_time_parametrize_respects_lateral_limit():
+    r = 100.0
+    th = np.linspace(0.0, 3 * np.pi, 2000)
+    p = np.column_stack([r * np.cos(th), r * np.sin(th), np.zeros_like(th)])
+    t, speed, _, _ = time_parametrize(p, v_max=50.0, a_max=4.0, safety=1.0)
+    # lateral budget: 80 % of a_max -> v = sqrt(0.8 * 4 * 100)
+    assert speed.max() <= math.sqrt(0.8 * 4.0 * r) * 1.001
+    lim = Limits(v_max_mps=50.0, a_max_mps2=4.0, min_turn_radius_m=50.0, clearance_m=0.0)
+    sc = Scenario.from_dict({
+        "name": "flat", "world": {"size_m": [1000.0, 1000.0, 500.0], "cell_m": 100.0},
+        "terrain": {"base_m": 0.0, "peaks": []},
+        "mission": {"start_m": [500.0 + r, 500.0, 100.0], "goal_m": [500.0 - r, 500.0, 100.0], "clearance_m": 0.0},
+    })
+    th = np.linspace(0.0, np.pi, 700)
+    p = np.column_stack([r * np.cos(th), r * np.sin(th), np.zeros_like(th)]) + [500.0, 500.0, 100.0]
+    p[-1] = sc.goal  # exactly (cos(pi) is -1 only to round-off)
+    t, _, _, _ = time_parametrize(p, v_max=50.0, a_max=4.0)
+    chk = check_trajectory(sc, t, p, lim)
+    assert chk.feasible, chk.message
+
+
+def test_check_trajectory_reports_violations(sc):
+    p = resample_polyline(straight_line_seed(sc), 5.0)  # buried in the middle peak
+    t = np.linspace(0.0, 10.0, len(p))  # and far too fast
+    chk = check_trajectory(sc, t, p)
+    assert not chk.feasible
+    kinds = [f[0] for f in chk.failures]
+    assert kinds[0] == "infeasible_clearance"
+    assert "infeasible_speed" in kinds and "infeasible_acceleration" in kinds
+    assert "clearance" in chk.message and "speed" in chk.message
+
+
+def test_public_api():
+    for name in ("refine", "Limits", "RefineOptions", "Trajectory", "straight_line_seed", "check_trajectory"):
+        assert hasattr(trajopt, name)

@@ -1,0 +1,42 @@
+"""trajopt: Drake-based refinement of a seed path into a flyable trajectory.
+
+::
+
+    from trajopt import refine, Limits, RefineOptions, straight_line_seed
+    traj = refine(scenario, seed_path, limits=Limits.from_scenario(scenario), options=None)
+    traj.times_s, traj.positions_m, traj.velocities_mps, traj.accelerations_mps2
+    traj.status, traj.message, traj.feasible, traj.iterations, traj.solve_time_s
+    traj.metrics.length_m, traj.metrics.max_curvature_per_m, ...   (also traj.metrics["length_m"])
+    traj.sample(t)
+
+Two backends (``RefineOptions.backend``):
+
+* ``"scp"`` (default, :mod:`trajopt.scp`): sequential convex programming on the
+  waypoints of a C2 cubic spline, each QP solved with OSQP through
+  ``pydrake.solvers``; clearance and curvature linearised, trust region with
+  merit-based accept/reject. Then a TOPP-style speed profile
+  (:mod:`trajopt.timing`).
+* ``"kto"`` (:mod:`trajopt.kto`): ``pydrake.planning.KinematicTrajectoryOptimization``
+  (a B-spline in time) solved with SNOPT or IPOPT.
+
+Both end with the same independent check (:mod:`trajopt.check`), which alone
+decides ``feasible``. This package imports acoplan; acoplan never imports it.
+"""
+
+from .check import TrajectoryCheck, check_trajectory
+from .limits import Limits, RefineOptions
+from .refine import refine, straight_line_seed
+from .result import Trajectory, TrajectoryMetrics
+from .timing import time_parametrize
+
+__all__ = [
+    "refine",
+    "Limits",
+    "RefineOptions",
+    "Trajectory",
+    "TrajectoryMetrics",
+    "TrajectoryCheck",
+    "check_trajectory",
+    "straight_line_seed",
+    "time_parametrize",
+]
