@@ -22,6 +22,15 @@ can overshoot and cut into a mountain the polyline avoided. With a scenario,
 samples and reports the verdict (``collision_free``, ``min_clearance_m``,
 ``message``); it never alters the spline to hide a violation.
 
+Beyond the paper, ``repair=True`` keeps the clearance where it can: while the
+spline cuts in, the midpoints of the polyline segments around each violation
+(on the certified polyline) are added as extra interpolation nodes and the
+spline is fitted again, up to ``max_repairs`` rounds. More nodes on the
+polyline pull the spline towards it, so it converges to the collision-free
+polyline there; the result still passes through every original node, says
+how many nodes it added (``added_nodes``) and, if the rounds run out, is
+still reported as not collision-free.
+
 This module does not use Drake and must not import :mod:`trajopt`.
 """
 
@@ -69,6 +78,8 @@ class SplineResult:
     parametrization, bc_type : str
     check : PathCheck or None
         :func:`acoplan.check_path` of ``samples_m`` when a scenario was given.
+    added_nodes : int
+        Nodes added on the polyline by ``repair`` (0 for the paper's spline).
     """
 
     samples_m: np.ndarray
@@ -82,6 +93,7 @@ class SplineResult:
     parametrization: str
     bc_type: str
     check: PathCheck | None = None
+    added_nodes: int = 0
 
     @property
     def collision_free(self) -> bool | None:
@@ -162,7 +174,8 @@ def sample_spline(spline: CubicSpline, knots: np.ndarray, nodes: np.ndarray, spa
 
 
 def spline_path(path, parametrization: Parametrization = "chord", bc_type: str = "not-a-knot",
-                spacing_m: float = 5.0, scenario=None) -> SplineResult:
+                spacing_m: float = 5.0, scenario=None, repair: bool = False, max_repairs: int = 8
+                ) -> SplineResult:
     """Interpolate a discrete path by a C2 cubic spline and sample it densely.
 
     Parameters
@@ -182,6 +195,9 @@ def spline_path(path, parametrization: Parametrization = "chord", bc_type: str =
         (certified along every sample segment) and the result is stored in
         ``check``. A spline that cuts into the terrain is reported there
         (``collision_free`` False and a message naming where), never hidden.
+    repair : bool
+        With a scenario: add polyline midpoints as nodes around violations and
+        refit, up to ``max_repairs`` rounds (see the module docstring).
 
     Raises
     ------
@@ -193,6 +209,18 @@ def spline_path(path, parametrization: Parametrization = "chord", bc_type: str =
     nodes = dedupe(path)
     if len(nodes) < 2:
         raise ValueError("a spline needs at least two distinct nodes")
+    if repair and scenario is None:
+        raise ValueError("repair=True needs the scenario to check the spline against")
+    original = len(nodes)
+    for round_ in range(max_repairs + 1 if repair else 1):
+        res = _fit(nodes, parametrization, bc_type, spacing_m, scenario)
+        if not repair or res.check.collision_free or round_ == max_repairs:
+            break
+        nodes = _refine_nodes(nodes, res, scenario)
+    return SplineResult(**{**res.__dict__, "added_nodes": len(nodes) - original})
+
+
+def _fit(nodes, parametrization, bc_type, spacing_m, scenario) -> SplineResult:
     knots = spline_knots(nodes, parametrization)
     spline = CubicSpline(knots, nodes, axis=0, bc_type=bc_type)
     s, pts = sample_spline(spline, knots, nodes, spacing_m)
@@ -202,3 +230,17 @@ def spline_path(path, parametrization: Parametrization = "chord", bc_type: str =
     return SplineResult(samples_m=pts, params=s, knots=knots, nodes_m=nodes, spline=spline,
                         curvature_per_m=kappa, max_curvature_per_m=float(kappa.max()) if kappa.size else 0.0,
                         length_m=length, parametrization=parametrization, bc_type=bc_type, check=chk)
+
+
+def _refine_nodes(nodes: np.ndarray, res: SplineResult, scenario) -> np.ndarray:
+    """Nodes plus the midpoints of the polyline segments next to every violation."""
+    clr = scenario.terrain.clearance(res.samples_m, cap_m=2 * scenario.clearance_m + 1.0)
+    # a sample segment is bad if either end is too close (the certified check
+    # flagged it); its knot interval names the polyline segment to split
+    bad = np.flatnonzero(clr < scenario.clearance_m + 1e-6)
+    if bad.size == 0 and res.check.first_bad_segment is not None:
+        bad = np.array([res.check.first_bad_segment])
+    seg = np.clip(np.searchsorted(res.knots, res.params[bad], side="right") - 1, 0, len(nodes) - 2)
+    split = np.unique(np.clip(np.concatenate([seg - 1, seg, seg + 1]), 0, len(nodes) - 2))
+    mids = 0.5 * (nodes[split] + nodes[split + 1])
+    return np.insert(nodes, split + 1, mids, axis=0)

@@ -153,6 +153,29 @@ def test_spline_that_cuts_into_terrain_is_reported():
     assert res.samples_m[:, 2].min() < 500.0
 
 
+def test_repair_keeps_clearance_and_nodes():
+    sc = Scenario.from_dict({
+        "name": "cut",
+        "world": {"size_m": [2000.0, 1000.0, 1500.0], "cell_m": 50.0},
+        "terrain": {"base_m": 500.0, "peaks": [{"x_m": 1000.0, "y_m": 500.0, "h_m": 400.0, "sx_m": 60.0,
+                                                 "sy_m": 400.0}]},
+        "mission": {"start_m": [100.0, 500.0, 530.0], "goal_m": [1900.0, 500.0, 530.0], "clearance_m": 20.0},
+    })
+    poly = np.array([[100.0, 500, 530], [760, 500, 530], [800, 500, 960], [1200, 500, 960],
+                     [1240, 500, 530], [1900, 500, 530]])
+    plain = spline_path(poly, scenario=sc)
+    fixed = spline_path(poly, scenario=sc, repair=True)
+    assert plain.collision_free is False and plain.added_nodes == 0
+    assert fixed.collision_free is True and fixed.added_nodes > 0
+    # still through every original node, and independently clear of the terrain
+    for node in poly:
+        assert np.min(np.linalg.norm(fixed.samples_m - node, axis=1)) == 0.0
+    gap = fixed.samples_m[:, 2] - sc.terrain.height(fixed.samples_m[:, 0], fixed.samples_m[:, 1])
+    assert gap.min() >= sc.clearance_m
+    with pytest.raises(ValueError, match="scenario"):
+        spline_path(poly, repair=True)
+
+
 def test_acoplan_never_imports_trajopt_or_drake():
     import subprocess
     import sys
