@@ -8,6 +8,7 @@ once.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -158,6 +159,13 @@ def plan(scenario: Scenario | str, planner: str, seed: int | None = 0, **options
     if planner not in _REGISTRY:
         raise ValueError(f"unknown planner {planner!r}; available: {', '.join(planners())}")
     fn = _REGISTRY[planner][0]
+    accepted = [n for n, p in inspect.signature(fn).parameters.items()
+                if n not in ("scenario", "seed", "graphs") and p.kind is not p.VAR_KEYWORD]
+    takes_any = any(p.kind is p.VAR_KEYWORD for p in inspect.signature(fn).parameters.values())
+    unknown = sorted(set(options) - set(accepted))
+    if unknown and not takes_any:
+        raise ValueError(f"planner {planner!r} has no option {unknown[0]!r} "
+                         f"(its options: {', '.join(accepted) or 'none'})")
     cache = graph_for(scenario)
     return fn(scenario, seed=seed, graphs=cache, **options)
 

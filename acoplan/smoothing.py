@@ -234,10 +234,12 @@ def _fit(nodes, parametrization, bc_type, spacing_m, scenario) -> SplineResult:
 
 def _refine_nodes(nodes: np.ndarray, res: SplineResult, scenario) -> np.ndarray:
     """Nodes plus the midpoints of the polyline segments next to every violation."""
-    clr = scenario.terrain.clearance(res.samples_m, cap_m=2 * scenario.clearance_m + 1.0)
-    # a sample segment is bad if either end is too close (the certified check
-    # flagged it); its knot interval names the polyline segment to split
-    bad = np.flatnonzero(clr < scenario.clearance_m + 1e-6)
+    pts = res.samples_m
+    clr = scenario.terrain.clearance(pts, cap_m=2 * scenario.clearance_m + 1.0)
+    # a sample is bad if it is too close to the terrain or overshoots the world
+    # box; its knot interval names the polyline segment to split
+    outside = ((pts < 0.0) | (pts > scenario.size)).any(axis=1)
+    bad = np.flatnonzero((clr < scenario.clearance_m + 1e-6) | outside)
     if bad.size == 0 and res.check.first_bad_segment is not None:
         bad = np.array([res.check.first_bad_segment])
     seg = np.clip(np.searchsorted(res.knots, res.params[bad], side="right") - 1, 0, len(nodes) - 2)
