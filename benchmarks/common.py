@@ -25,7 +25,14 @@ import numpy as np
 
 ACO_PLANNERS = ("aco-traditional", "aco-heuristic", "aco-heuristic-evaporation", "aco-proposed")
 ASTAR_PLANNERS = ("astar", "astar-layered")
-DEFAULT_PLANNERS = ACO_PLANNERS + ASTAR_PLANNERS
+#: OMPL's anytime optimal planners as reference rows (acoplan.ompl_planners), each run at every
+#: budget of --ompl-budgets: planner spec ``ompl-rrtstar@1s`` (see :func:`split_spec`)
+OMPL_REFERENCE = ("ompl-rrtstar", "ompl-bitstar")
+DEFAULT_PLANNERS = ACO_PLANNERS + ASTAR_PLANNERS + OMPL_REFERENCE
+DEFAULT_OMPL_BUDGETS = ("1s", "5s")
+QUICK_OMPL_BUDGETS = ("0.2s", "0.5s")
+#: OMPL runs per budget (seed indices 0..K-1 of the ACO's): min(--seeds, this) unless --ompl-seeds
+DEFAULT_OMPL_SEEDS = 3
 #: planners whose result does not depend on the seed: run once per scenario
 DETERMINISTIC = frozenset(ASTAR_PLANNERS)
 STAGES = ("raw", "spline", "refined")
@@ -60,6 +67,67 @@ PAPER = {
         "astar": (1631.92, None),
     },
 }
+
+
+@dataclass(frozen=True)
+class Budget:
+    """The budget of an OMPL run: a wall-clock limit or an iteration cap (deterministic)."""
+
+    time_s: float | None = None
+    max_iterations: int | None = None
+
+    @property
+    def tag(self) -> str:
+        """``1s``, ``0.2s``, ``300it``: the suffix of a planner spec."""
+        return f"{self.max_iterations}it" if self.max_iterations is not None else f"{self.time_s:g}s"
+
+    @property
+    def wall_clock(self) -> bool:
+        return self.max_iterations is None
+
+    def describe(self) -> str:
+        return (f"{self.max_iterations} iterations" if self.max_iterations is not None
+                else f"{self.time_s:g} s")
+
+
+def parse_budget(text: str) -> Budget:
+    """``"1"``, ``"1s"``, ``"0.5s"`` (seconds of wall clock) or ``"300it"`` (iterations). ValueError."""
+    t = str(text).strip().lower()
+    try:
+        if t.endswith("it"):
+            n = int(t[:-2])
+            if n < 1:
+                raise ValueError
+            return Budget(max_iterations=n)
+        sec = float(t[:-1] if t.endswith("s") else t)
+    except ValueError:
+        raise ValueError(f"bad OMPL budget {text!r}: seconds (1, 0.5s) or iterations (300it)") from None
+    if not (sec > 0 and math.isfinite(sec)):
+        raise ValueError(f"bad OMPL budget {text!r}: it must be positive")
+    return Budget(time_s=sec)
+
+
+def split_spec(planner: str) -> tuple[str, Budget | None]:
+    """``"ompl-rrtstar@1s"`` -> ("ompl-rrtstar", Budget(1.0)); other names -> (name, None)."""
+    base, at, budget = planner.partition("@")
+    return (base, parse_budget(budget)) if at else (planner, None)
+
+
+def is_ompl(planner: str) -> bool:
+    """An OMPL planner (registry name or spec)."""
+    return planner.split("@")[0].startswith("ompl")
+
+
+def inner_planner(lab: str) -> str:
+    """The raw planner of a label: ``refined(spline(ompl-rrtstar@1s))`` -> ``ompl-rrtstar@1s``."""
+    while lab.endswith(")") and "(" in lab:
+        lab = lab[lab.index("(") + 1:-1]
+    return lab
+
+
+def is_reference(lab: str) -> bool:
+    """A run of an OMPL reference planner, or derived from one (its spline, its refinement)."""
+    return is_ompl(inner_planner(lab))
 
 
 def label(stage: str, planner: str) -> str:

@@ -6,8 +6,8 @@ Per scenario:
   variants: median over seeds and the inter-quartile band (the paper's
   convergence curves);
 * ``<name>_paths.png`` — a 3D view and a top view over the terrain (contours)
-  with the paths of seed index 0: each planner's raw path, the spline of
-  aco-proposed and its refined trajectory;
+  with the paths of seed index 0: each planner's raw path (the OMPL reference
+  planners' dashed), the spline of aco-proposed and its refined trajectory;
 * ``<name>_profiles.png`` — speed and curvature along the refined trajectories
   (seed index 0 of each seed kind) against the limits v_max and 1/R_min.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import ACO_PLANNERS, curve_kinematics
+from .common import ACO_PLANNERS, curve_kinematics, is_reference
 
 __all__ = ["make_all"]
 
@@ -109,6 +109,8 @@ def paths_figure(fig, sc, runs):
     fig.colorbar(cs, ax=ax2, shrink=0.8, label="terrain height (m)")
     for lab, p in paths:
         style = {"linewidth": 2.0} if lab.startswith(("spline", "refined")) else {"linewidth": 1.0}
+        if is_reference(lab):
+            style["linestyle"] = "--"
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], label=lab, **style)
         ax2.plot(p[:, 0], p[:, 1], label=lab, **style)
     for ax in (ax3, ax2):

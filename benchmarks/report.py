@@ -8,7 +8,10 @@ Statistics: medians with the inter-quartile range [q1-q3] and the min-max
 range over seed indices; lengths, iterations and geometry over the runs that
 succeeded (a path was found *and* the independent check found it
 collision-free), success rates over all runs. Deterministic planners have one
-run per scenario and are marked "(det.)".
+run per scenario and are marked "(det.)". OMPL's planners are reference rows
+(marked "(ref.)" with their budget, e.g. ``ompl-rrtstar@1s``): not the paper's
+algorithms, run on the first ``--ompl-seeds`` seeds and, under a wall-clock
+budget, not reproducible; the note above the tables says so.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import ACO_PLANNERS, PAPER, PAPER_NAMES, STRAIGHT, jsonable, label
+from .common import ACO_PLANNERS, PAPER, PAPER_NAMES, STRAIGHT, is_ompl, is_reference, jsonable, label, split_spec
 from .store import write_json_atomic, write_ompl_db, write_text_atomic
 
 __all__ = ["write_outputs", "summary_markdown", "paper_comparison"]
@@ -129,6 +132,30 @@ def _paper_key(sc_name: str) -> str | None:
     return sc_name if sc_name in PAPER else None
 
 
+#: display names of OMPL's planners (acoplan.ompl_planners registry names)
+OMPL_NAMES = {"ompl-rrtstar": "OMPL RRT*", "ompl-bitstar": "OMPL BIT*", "ompl-informedrrtstar": "OMPL Informed RRT*",
+              "ompl-sorrtstar": "OMPL Sorted RRT*", "ompl-aorrtc": "OMPL AORRTC", "ompl-rrtconnect": "OMPL RRT-Connect",
+              "ompl-prmstar": "OMPL PRM*", "ompl-fmt": "OMPL FMT*", "ompl-bfmt": "OMPL BFMT*"}
+
+
+def display_name(lab: str) -> str:
+    """The row name of a label: the paper's name, or for OMPL ``OMPL RRT* — reference, 1 s budget``."""
+    if lab in PAPER_NAMES:
+        return PAPER_NAMES[lab]
+    for stage in ("spline", "refined"):
+        if lab.startswith(stage + "("):
+            return f"{display_name(lab[len(stage) + 1:-1])} ({'smoothed' if stage == 'spline' else 'refined'})"
+    if is_ompl(lab):
+        base, budget = split_spec(lab)
+        b = f", {budget.describe()} budget" if budget is not None else ""
+        return f"{OMPL_NAMES.get(base, base)} — reference{b}"
+    return lab
+
+
+def _ref_mark(lab: str) -> str:
+    return " (ref.)" if is_reference(lab) else ""
+
+
 # ------------------------------------------------------------------------------ table 1
 
 def _paper_table(runs_by_label, planners, sc) -> str:
@@ -143,15 +170,18 @@ def _paper_table(runs_by_label, planners, sc) -> str:
         if not runs:
             continue
         det = runs[0].get("deterministic", False)
+        ref = is_reference(lab)
         lens = _vals(runs, "length_m")
         its = _vals(runs, "iterations")
-        name = PAPER_NAMES.get(lab, lab)
+        name = display_name(lab)
         its_cell = "N/A" if det or lab.startswith("spline(") else _stat(its, 0)
         if lab.startswith("spline("):
             its_cell = "(from raw)"
+        elif ref and its:
+            its_cell += " (OMPL iterations)"
         rows.append([
             f"{name} (`{lab}`)",
-            f"{len(runs)}" + (" (det.)" if det else ""),
+            f"{len(runs)}" + (" (det.)" if det else "") + _ref_mark(lab),
             _stat(lens, 1, det=det),
             _range(lens, 1),
             its_cell,
@@ -160,7 +190,7 @@ def _paper_table(runs_by_label, planners, sc) -> str:
             "— (C² curve)" if lab.startswith("spline(") else _stat(_vals(runs, "turning_points"), 0),
             _rate(runs),
             _stat(_vals(runs, "time_s", only_ok=False), 2),
-            _paper_cell(pk, lab),
+            "— (reference)" if ref else _paper_cell(pk, lab),
         ])
     header = ["Algorithm", "Runs", "Optimal path length (m) median [IQR]", "min–max (m)",
               "Optimal iterations median [IQR]", "Smoothness: OMPL (1/m²)", "Max curvature (1/m)",
@@ -187,7 +217,7 @@ def _spline_table(runs_by_label, planners, sc) -> str:
         curv = _vals(runs, "max_curvature_per_m", only_ok=False)
         under = sum(1 for c in curv if c <= kmax)
         rows.append([
-            f"`spline({p})`", len(runs), _rate(raw), _rate(runs, _has_path),
+            f"`spline({p})`" + _ref_mark(p), len(runs), _rate(raw), _rate(runs, _has_path),
             _rate(runs), _stat(_vals(runs, "length_m", only_ok=False), 1),
             _sci(curv), f"{under}/{len(curv)}" if curv else "—",
             _stat(_vals(runs, "min_clearance_m", only_ok=False), 1),
@@ -211,7 +241,7 @@ def _seeding_table(runs_by_label, planners, sc) -> str:
             continue
         traj = [r for r in runs if _has_path(r)]
         rows.append([
-            f"`{kind}`", len(runs), _rate(runs),
+            f"`{kind}`" + _ref_mark(kind), len(runs), _rate(runs),
             _rate(runs, lambda r: bool(r.get("claimed_feasible"))),
             _rate(traj, lambda r: bool(r.get("collision_free"))) if traj else "—",
             _stat(_vals(traj, "length_m", only_ok=False), 1),
@@ -393,6 +423,30 @@ def _paper_section(runs_by_label, sc) -> str:
 
 # ------------------------------------------------------------------------------ summary
 
+def _ompl_rows_note(meta, runs) -> str:
+    """The paragraph under table 1 on its OMPL reference rows (budgets, seeds, determinism)."""
+    om = meta.get("ompl") or {}
+    raw = [r for r in runs if r.get("stage") == "raw" and is_ompl(r["planner"])]
+    why = {}
+    for r in raw:
+        t = (r.get("info") or {}).get("terminated_by") or r.get("status")
+        why[t] = why.get(t, 0) + 1
+    others = "" if om.get("seeds") == meta["seeds"] else f", not the {meta['seeds']} of the ACO rows"
+    text = (f"*OMPL reference rows* (`{'`, `'.join(om.get('planners') or sorted({r['planner'] for r in raw}))}`): "
+            f"OMPL's planners on the scenario's own clearance model (acoplan.ompl_planners: path-length objective, "
+            f"certified motion checks, OMPL's path simplification, the result re-verified), "
+            f"{om.get('seeds', '?')} seed(s) each (seed indices 0..{(om.get('seeds') or 1) - 1}, the same seeds as the "
+            f"ACO variants'){others}. They are references for the paper's "
+            "algorithms, not part of its claims. Planning time includes setup and simplification; their iterations "
+            "are OMPL's iteration counter at the final best (one sample each), not comparable with ACO iterations. "
+            f"Ended by: {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '—'}.")
+    if om.get("wall_clock", True):
+        text += (" **Under a wall-clock budget these numbers are not deterministic**: the iterations OMPL gets in "
+                 "the budget depend on the machine's speed and load (and on --jobs), so a rerun in a new --out "
+                 "gives other paths, lengths and refinements; the ACO, A* and straight-line rows are reproducible.")
+    return text
+
+
 def summary_markdown(meta, records, scenarios) -> str:
     planners = meta["planners"]
     parts = [f"# acoplan benchmark", "",
@@ -407,7 +461,8 @@ def summary_markdown(meta, records, scenarios) -> str:
         "successful runs only (a path was found and the independent check — acoplan.check_path plus a dense "
         "vertical-gap test against the analytic terrain — found it collision-free); success rates over all runs. "
         f"Stochastic planners: {meta['seeds']} seed(s) each; deterministic planners (astar, astar-layered) "
-        "run once per scenario, marked (det.). Smoothness is OMPL's (sum of (2θ/(a+b))², lower is smoother) on "
+        "run once per scenario, marked (det.); OMPL reference planners (if run) are marked (ref.) with their "
+        "budget in the name. Smoothness is OMPL's (sum of (2θ/(a+b))², lower is smoother) on "
         "the waypoints for raw paths and on the curve resampled at the cell size for splines and trajectories; "
         "max curvature of raw paths is the Menger curvature at the vertices (a true corner is not flyable at "
         "any curvature), of splines analytic, of trajectories |v×a|/|v|³.", ""]
@@ -422,11 +477,16 @@ def summary_markdown(meta, records, scenarios) -> str:
                   f"{len(sc.peaks)} peaks, clearance {sc.clearance_m:g} m; straight-line distance start→goal "
                   f"{straight:.1f} m (a lower bound of every length).", ""]
         parts += ["### 1. The paper's table", "", _paper_table(rbl, planners, sc), ""]
+        if any(is_reference(lab) for lab in rbl):
+            parts += [_ompl_rows_note(meta, runs), ""]
         if any(lab.startswith("spline(") for lab in rbl):
             parts += ["#### Spline stage of every planner", "", _spline_table(rbl, planners, sc), ""]
         if any(lab.startswith("refined(") for lab in rbl):
+            om = meta.get("ompl") or {}
+            ompl_txt = (f", the first {om.get('refine_seeds')} of each OMPL reference planner and budget (marked "
+                        "(ref.); wall-clock budgets: not reproducible)" if om.get("planners") else "")
             parts += ["### 2. Seeding comparison of the Drake refinement", "",
-                      f"Refined from the first {meta['refine_seeds']} seed(s) of each stochastic planner, once "
+                      f"Refined from the first {meta['refine_seeds']} seed(s) of each stochastic planner{ompl_txt}, once "
                       "for deterministic ones and the straight line. \"Refined feasible (verified)\": a trajectory, "
                       "collision-free by our independent check and within v_max, a_max and 1/R_min by our own "
                       "evaluation of its samples; \"trajopt says feasible\" is the refinement's own claim. Other "
@@ -443,7 +503,9 @@ def summary_markdown(meta, records, scenarios) -> str:
         parts += ["## Figures", ""] + [f"- ![{Path(f).stem}]({Path(f).name})" for f in figs] + [""]
     parts += ["## Files", "",
               "- `runs.jsonl`: durable run log (resume key per run); `results.json`: the runs of this request; "
-              "`results.db`: OMPL benchmark database (open in Planner Arena or with ompl_benchmark_statistics.py).",
+              "`results.db`: OMPL benchmark database (Planner Arena: `plannerarena.database.load_database`); "
+              "`ompl_logs/<scenario>.log`: the same runs as OMPL benchmark logs "
+              "(`ompl_benchmark_statistics.py -d benchmark.db ompl_logs/*.log`).",
               ""]
     return "\n".join(parts)
 
@@ -456,7 +518,6 @@ def write_outputs(out: Path, meta: dict, records: list[dict], scenarios: dict, p
 
         figs = figures.make_all(out, meta, records, scenarios)
     meta["figures"] = [str(f) for f in figs]
-    write_json_atomic(out / "results.json", jsonable({"meta": meta, "runs": records}))
     experiments = []
     for ref in meta["scenarios"]:
         sc = scenarios[ref["sha256"]]
@@ -472,6 +533,10 @@ def write_outputs(out: Path, meta: dict, records: list[dict], scenarios: dict, p
             "hostname": meta["hostname"], "cpuinfo": meta["cpuinfo"], "date": meta["date"],
             "seed": meta["base_seed"], "setup": f"{meta['command']}\n\n{setup}"})
     write_ompl_db(out / "results.db", experiments, records)
+    from .ompl_log import write_ompl_logs
+
+    meta["ompl_logs"] = [str(f) for f in write_ompl_logs(out / "ompl_logs", experiments, records)]
+    write_json_atomic(out / "results.json", jsonable({"meta": meta, "runs": records}))
     text = summary_markdown(meta, records, scenarios)
     write_text_atomic(out / "summary.md", text)
     print(text)

@@ -3,6 +3,7 @@
     python -m benchmarks.run simple complex                 # the full benchmark
     python -m benchmarks.run simple --quick --no-plots      # CI smoke run
     python -m benchmarks.run tests/data/small.toml --planners astar astar-layered
+    python -m benchmarks.run simple --planners aco-proposed ompl-rrtstar@2s ompl-bitstar --ompl-seeds 10
 
 What runs, per scenario:
 
@@ -10,24 +11,43 @@ raw      every planner; stochastic ones (the ACO variants) once per seed
          index 0..N-1, deterministic ones (astar, astar-layered: the seed
          changes nothing) once per scenario and reported as such; repeating
          them would only measure timing noise.
+         OMPL reference planners (default: ompl-rrtstar and ompl-bitstar,
+         acoplan.ompl_planners) run once per budget of ``--ompl-budgets``
+         (default ``1s 5s``, ``0.2s 0.5s`` with --quick) as the planners
+         ``ompl-rrtstar@1s``, ``ompl-rrtstar@5s``, ... on seed indices
+         0..K-1 (``--ompl-seeds K``, default min(N, 3): ten seeds of 6 s per
+         planner and scenario would triple the default run's time). A budget
+         is seconds of wall clock (``1s``) or an iteration cap (``300it``).
 spline   the cubic spline (acoplan.smoothing.spline_path) of every raw path.
 refined  the Drake trajectory refinement (trajopt.refine) from each seed kind:
-         the straight line start->goal, every planner's raw path and the spline
-         of every raw path (for stochastic planners from every seed index, or
-         the first ``--refine-seeds`` of them: the refinement is the most
-         expensive stage).
+         the straight line start->goal, every planner's raw path (the OMPL
+         references' included) and the spline of every raw path (for
+         stochastic planners from every seed index, or the first
+         ``--refine-seeds`` of them: the refinement is the most expensive stage).
 
 Seeds: run i of a stochastic planner gets the seed
 ``SeedSequence([base, scenario key, i])`` (scenario key: from the hash of the
 scenario file's content), so the numbers do not depend on the order of
-scenarios on the command line, on scheduling or on ``--jobs``. Every run is
-checked independently (acoplan.check_path plus a dense vertical-gap test on
-the analytic terrain), whatever the planner claimed.
+scenarios on the command line, on scheduling or on ``--jobs``. OMPL run i gets
+the same seed as ACO run i (it seeds OMPL's RNG). Every run is checked
+independently (acoplan.check_path plus a dense vertical-gap test on the
+analytic terrain), whatever the planner claimed.
+
+Determinism: every ACO, A*, spline and refined number is reproducible: the
+same for any --jobs and on a rerun. OMPL under a wall-clock budget is not: the
+number of iterations it gets in the budget depends on the machine's speed and
+load (and on what else runs with --jobs > 1), so the same seed gives different
+paths, and so do their splines and refinements. Iteration budgets (``300it``)
+make OMPL's rows reproducible too (single-threaded planners). The report says
+which rows are such references.
 
 Outputs in ``--out``: runs.jsonl (the durable log, one line per finished run;
-rerunning with the same --out reuses every finished run), results.json,
-results.db (OMPL benchmark schema: Planner Arena opens it), summary.md and
-PNG figures. See benchmarks/store.py for the formats.
+rerunning with the same --out reuses every finished run; a run's key holds
+its OMPL budget), results.json, results.db (OMPL benchmark schema: Planner
+Arena's ``plannerarena.database.load_database`` reads it), ompl_logs/ (one OMPL
+benchmark log per scenario: ``ompl_benchmark_statistics.py -d x.db LOG``
+turns it into a database), summary.md and PNG figures. See
+benchmarks/store.py and benchmarks/ompl_log.py for the formats.
 """
 
 from __future__ import annotations
@@ -57,10 +77,10 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .common import (  # noqa: E402
-    ACO_PLANNERS, DEFAULT_PLANNERS, DETERMINISTIC, STAGES, STRAIGHT, ScenarioRef, code_fingerprint,
-    curve_kinematics, derive_seed,
-    finite_or_none, get_metric, independent_check, jsonable, label, resolve_scenario, stable_hash,
-    uniform_resample,
+    ACO_PLANNERS, DEFAULT_OMPL_BUDGETS, DEFAULT_OMPL_SEEDS, DEFAULT_PLANNERS, DETERMINISTIC,
+    QUICK_OMPL_BUDGETS, STAGES, STRAIGHT, ScenarioRef, code_fingerprint, curve_kinematics, derive_seed,
+    finite_or_none, get_metric, independent_check, is_ompl, jsonable, label, parse_budget, resolve_scenario,
+    split_spec, stable_hash, uniform_resample,
 )
 
 #: bump when the content of a record changes: every key changes with it
@@ -91,13 +111,17 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="python -m benchmarks.run",
-        description="Benchmark acoplan's planners (the paper's four ACO variants, A*), the cubic-spline "
-                    "smoothing and the Drake trajectory refinement on one or more scenarios; print the paper's "
-                    "tables with our numbers and write results.json, results.db (OMPL schema), summary.md and "
-                    "figures to --out. Rerunning with the same --out resumes: finished runs are not redone.",
+        description="Benchmark acoplan's planners (the paper's four ACO variants, A*, and OMPL's RRT* and BIT* "
+                    "as reference rows), the cubic-spline smoothing and the Drake trajectory refinement on one or "
+                    "more scenarios; print the paper's tables with our numbers and write results.json, results.db "
+                    "(OMPL schema, read by Planner Arena), ompl_logs/<scenario>.log (OMPL benchmark logs), "
+                    "summary.md and figures to --out. Rerunning with the same --out resumes: finished runs are "
+                    "not redone.",
         epilog="Stochastic planners (the ACO variants) run once per seed index with seeds derived from "
                "the scenario file's content and the index (SeedSequence), so numbers do not depend on order or "
-               "--jobs; deterministic ones (astar, astar-layered) once per scenario. Every raw path is smoothed "
+               "--jobs; deterministic ones (astar, astar-layered) once per scenario. OMPL reference planners run "
+               "per budget on the first --ompl-seeds seed indices; under a wall-clock budget their results are "
+               "NOT reproducible (they depend on machine speed and load). Every raw path is smoothed "
                "(stage spline) and refined with Drake (stage refined), as is the straight line start->goal. "
                "A run is reused on a rerun when its scenario file, planner, stage, seed, configuration and the "
                "source code of acoplan (and trajopt, for refined runs) are unchanged. "
@@ -110,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"seed indices per stochastic planner (default {DEFAULT_SEEDS}, {QUICK_SEEDS} with --quick); "
                         "deterministic planners (astar*) run once per scenario")
     p.add_argument("--planners", nargs="+", default=None, metavar="P",
-                   help="planners to run (default: " + " ".join(DEFAULT_PLANNERS) + ")")
+                   help="planners to run (default: " + " ".join(DEFAULT_PLANNERS) + "). An OMPL planner "
+                        "(ompl-rrtstar, ompl-bitstar, ompl-informedrrtstar, ...) runs at every --ompl-budgets "
+                        "budget, or at one budget given as ompl-rrtstar@2s / ompl-rrtstar@300it")
     p.add_argument("--out", default="results", metavar="DIR",
                    help="output directory (default: results/); reused runs are read from DIR/runs.jsonl")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
@@ -119,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help=f"CI mode: {QUICK_SEEDS} seeds, ACO with n_iterations={QUICK_ACO['n_iterations']} and "
                         f"n_ants={QUICK_ACO['n_ants']} (dataclasses.replace of each planner's config), "
-                        f"refinement from {QUICK_REFINE_SEEDS} seed per planner")
+                        f"refinement from {QUICK_REFINE_SEEDS} seed per planner, OMPL budgets "
+                        + " ".join(QUICK_OMPL_BUDGETS))
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     p.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES), metavar="STAGE",
                    help="stages to run: raw spline refined (default: all; raw always runs, the others need it)")
@@ -131,6 +158,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--aco-iterations", type=int, default=None, metavar="R",
                    help="override every ACO variant's n_iterations (R_max)")
     p.add_argument("--aco-ants", type=int, default=None, metavar="M", help="override every ACO variant's n_ants")
+    p.add_argument("--ompl-budgets", nargs="+", default=None, metavar="B",
+                   help="budgets of the OMPL reference planners: seconds of wall clock (1, 1s, 0.5s) or an "
+                        "iteration cap (300it: reproducible) (default: " + " ".join(DEFAULT_OMPL_BUDGETS)
+                        + "; " + " ".join(QUICK_OMPL_BUDGETS) + " with --quick)")
+    p.add_argument("--ompl-seeds", type=int, default=None, metavar="K",
+                   help=f"seed indices per OMPL planner and budget: the first K of the ACO's (default "
+                        f"min(--seeds, {DEFAULT_OMPL_SEEDS}); capped at --seeds). Their refinement follows "
+                        "--refine-seeds")
     return p
 
 
@@ -149,8 +184,21 @@ def aco_config(planner: str, args) -> object:
     return dataclasses.replace(cfg, **changes) if changes else cfg
 
 
+def _ompl_version() -> str | None:
+    import importlib.metadata as md
+
+    try:
+        return md.version("ompl")
+    except md.PackageNotFoundError:
+        return None
+
+
 def planner_options(planner: str, args) -> tuple[dict, dict]:
     """(keyword options for acoplan.plan, a JSON description of the configuration)."""
+    base, budget = split_spec(planner)
+    if budget is not None:  # an OMPL reference planner at one budget
+        opts = {"time_s": budget.time_s, "max_iterations": budget.max_iterations}
+        return opts, {"planner": base, "budget": budget.tag, **opts, "ompl_version": _ompl_version()}
     if planner in ACO_PLANNERS or planner.startswith("aco"):
         try:
             cfg = aco_config(planner, args)
@@ -242,7 +290,7 @@ def _geometry(sc, path: np.ndarray, curve: bool) -> dict:
 def _run_raw(sc, task) -> dict:
     import acoplan
 
-    res = acoplan.plan(sc, task["planner"], seed=task["seed"], **task["options"])
+    res = acoplan.plan(sc, split_spec(task["planner"])[0], seed=task["seed"], **task["options"])
     path = np.asarray(res.path, dtype=float).reshape(-1, 3)
     out = {"status": res.status, "message": res.message, "reported_length_m": finite_or_none(res.length_m),
            "iterations": res.iterations, "time_s": res.time_s, "graph_time_s": res.graph_time_s,
@@ -397,12 +445,16 @@ class Benchmark:
 
     # -- sizes ------------------------------------------------------------------
     def seed_indices(self, planner: str) -> range:
-        return range(1) if planner in DETERMINISTIC else range(self.args.seeds)
+        if planner in DETERMINISTIC:
+            return range(1)
+        if is_ompl(planner):
+            return range(self.args.ompl_seeds)
+        return range(self.args.seeds)
 
     def refine_indices(self, planner: str) -> range:
         if planner in DETERMINISTIC:
             return range(1)
-        return range(min(self.args.refine_seeds, self.args.seeds))
+        return range(min(self.args.refine_seeds, len(self.seed_indices(planner))))
 
     def total(self) -> int:
         n = 0
@@ -448,7 +500,9 @@ class Benchmark:
                     seed = derive_seed(self.args.base_seed, ref.sha256, i)
                     key = stable_hash(RECORD_VERSION, "raw", ref.sha256, p, seed, cfg, self.code["acoplan"])
                     tasks.append(self._task(ref, "raw", p, i, seed, key, cfg, options=options))
-        return tasks
+        # the long OMPL runs first (longest budget first): a shorter makespan with --jobs > 1. The order
+        # changes no number (seeds and keys do not depend on it).
+        return sorted(tasks, key=lambda t: -(t["options"].get("time_s") or 0.0) if is_ompl(t["planner"]) else 0.0)
 
     def dependents(self, rec: dict) -> list[dict]:
         st = self.args.stages
@@ -574,7 +628,7 @@ def _versions() -> dict:
     import importlib.metadata as md
 
     v = {"python": platform.python_version()}
-    for pkg in ("acoplan", "numpy", "scipy", "numba", "drake", "matplotlib"):
+    for pkg in ("acoplan", "numpy", "scipy", "numba", "drake", "matplotlib", "ompl"):
         try:
             v[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
@@ -594,22 +648,80 @@ def parse_args(argv):
             args.jobs = len(os.sched_getaffinity(0))
         except AttributeError:
             args.jobs = os.cpu_count() or 1
-    for name, lo in (("seeds", 1), ("jobs", 1), ("refine_seeds", 0), ("aco_iterations", 1), ("aco_ants", 1)):
+    for name, lo in (("seeds", 1), ("jobs", 1), ("refine_seeds", 0), ("aco_iterations", 1), ("aco_ants", 1),
+                     ("ompl_seeds", 1)):
         v = getattr(args, name)
         if v is not None and v < lo:
             raise UsageError(f"--{name.replace('_', '-')} must be at least {lo}, got {v}")
     if args.base_seed < 0:
         raise UsageError(f"--base-seed must be non-negative, got {args.base_seed}")
+    args.ompl_seeds = min(DEFAULT_OMPL_SEEDS if args.ompl_seeds is None else args.ompl_seeds, args.seeds)
+    budgets = args.ompl_budgets or list(QUICK_OMPL_BUDGETS if args.quick else DEFAULT_OMPL_BUDGETS)
+    try:
+        budgets = list(dict.fromkeys(parse_budget(b) for b in budgets))
+    except ValueError as exc:
+        raise UsageError(f"--ompl-budgets: {exc}") from None
+    args.ompl_budgets = [b.tag for b in budgets]
     import acoplan
+    from acoplan.ompl_planners import _THREADED, OMPL_PLANNERS, ompl_available
 
     available = acoplan.planners()
-    planners = list(DEFAULT_PLANNERS) if args.planners is None else list(dict.fromkeys(args.planners))
-    unknown = [p for p in planners if p not in available]
-    if unknown:
-        raise UsageError(f"unknown planner {unknown[0]!r} (available: {', '.join(available)})")
-    args.planners = planners
+    args.ompl_dropped = []
+    if args.planners is None:
+        planners = list(DEFAULT_PLANNERS)
+        if not ompl_available():  # the references are optional: the paper's rows run without them
+            args.ompl_dropped = [p for p in planners if is_ompl(p)]
+            planners = [p for p in planners if not is_ompl(p)]
+    else:
+        planners = list(dict.fromkeys(args.planners))
+    expanded = []
+    for p in planners:
+        base, budget = p.split("@")[0], None
+        if base not in available:
+            raise UsageError(f"unknown planner {base!r} (available: {', '.join(available)})")
+        if not is_ompl(base):
+            if "@" in p:
+                raise UsageError(f"{p!r}: a budget (@...) is for the OMPL planners only")
+            expanded.append(p)
+            continue
+        if base == "ompl":
+            raise UsageError("the generic 'ompl' planner needs a planner name: use one of "
+                             + ", ".join(f"ompl-{k}" for k in OMPL_PLANNERS))
+        if "@" in p:
+            try:
+                budget = split_spec(p)[1]
+            except ValueError as exc:
+                raise UsageError(f"{p!r}: {exc}") from None
+        for b in [budget] if budget is not None else budgets:
+            if not b.wall_clock and OMPL_PLANNERS[base[5:]][0] in _THREADED:
+                raise UsageError(f"{base} grows its roadmap in a second thread: it takes a time budget "
+                                 f"(e.g. {base}@1s), not {b.tag}")
+            expanded.append(f"{base}@{b.tag}")
+    args.planners = list(dict.fromkeys(expanded))
+    if any(is_ompl(p) for p in args.planners) and not ompl_available():
+        raise UsageError("the OMPL planners need the 'ompl' package: pip install 'acoplan[ompl]'")
     args.stages = [s for s in STAGES if s in set(args.stages) | {"raw"}]
     return args
+
+
+def ompl_note(args) -> str | None:
+    """What the report and the console say about the OMPL reference rows, or None without them."""
+    specs = [p for p in args.planners if is_ompl(p)]
+    if not specs:
+        return None
+    bases = list(dict.fromkeys(split_spec(p)[0] for p in specs))
+    budgets = list(dict.fromkeys(split_spec(p)[1] for p in specs))
+    wall = any(b.wall_clock for b in budgets)
+    refine = min(args.refine_seeds, args.ompl_seeds)
+    text = (f"OMPL REFERENCE ROWS: {', '.join(bases)} at budget(s) {', '.join(b.describe() for b in budgets)} "
+            f"({', '.join(specs)}), on seed indices 0..{args.ompl_seeds - 1} ({args.ompl_seeds} of the "
+            f"{args.seeds} seeds of the ACO variants, same seeds; --ompl-seeds), refined from the first "
+            f"{refine}. They are references, not the paper's algorithms.")
+    if wall:
+        text += (" Wall-clock budgets are NOT deterministic: how many iterations OMPL gets depends on the "
+                 "machine's speed and load (and on --jobs), so these rows (and their splines and refinements) "
+                 "change from run to run; iteration budgets (e.g. --ompl-budgets 300it) are reproducible.")
+    return text
 
 
 def main(argv=None) -> int:
@@ -656,9 +768,16 @@ def main(argv=None) -> int:
         changes = ", ".join(f"{k}={v}" for k, v in QUICK_ACO.items())
         notes.append(f"QUICK MODE (CI): {args.seeds} seeds, ACO configs changed by dataclasses.replace({changes}) "
                      f"(paper defaults: n_iterations=100, n_ants=30), refinement from {args.refine_seeds} seed "
-                     f"per stochastic planner. Numbers are NOT comparable with a full run.")
+                     f"per stochastic planner, OMPL budgets {' '.join(args.ompl_budgets)}. Numbers are NOT "
+                     f"comparable with a full run.")
     if args.aco_iterations or args.aco_ants:
         notes.append(f"ACO overrides: n_iterations={args.aco_iterations}, n_ants={args.aco_ants}")
+    onote = ompl_note(args)
+    if onote:
+        notes.append(onote)
+    if args.ompl_dropped:
+        notes.append(f"OMPL reference planners {', '.join(args.ompl_dropped)} skipped: the 'ompl' package cannot "
+                     "be imported (pip install 'acoplan[ompl]')")
     for n in notes:
         print(n)
 
@@ -677,7 +796,9 @@ def main(argv=None) -> int:
     with store:
         bench = Benchmark(args, refs, scenarios, store)
         total = bench.total()
-        print(f"{len(refs)} scenario(s), {len(args.planners)} planner(s), {args.seeds} seed(s), stages "
+        n_ompl = sum(1 for p in args.planners if is_ompl(p))
+        ompl_txt = f" (OMPL: {n_ompl} planner@budget(s), {args.ompl_seeds} seed(s))" if n_ompl else ""
+        print(f"{len(refs)} scenario(s), {len(args.planners)} planner(s), {args.seeds} seed(s){ompl_txt}, stages "
               f"{' '.join(args.stages)}: {total} runs; --jobs {args.jobs}; out {out}/")
         if store.skipped_lines:
             print(f"note: {store.skipped_lines} unreadable line(s) in {store.path} ignored (torn write?)")
@@ -714,6 +835,10 @@ def main(argv=None) -> int:
             "scenarios": [dataclasses.asdict(r) for r in refs],
             "planners": args.planners, "stages": args.stages, "seeds": args.seeds,
             "refine_seeds": args.refine_seeds, "base_seed": args.base_seed, "jobs": args.jobs,
+            "ompl": {"planners": [p for p in args.planners if is_ompl(p)], "budgets": args.ompl_budgets,
+                     "seeds": args.ompl_seeds, "refine_seeds": min(args.refine_seeds, args.ompl_seeds),
+                     "wall_clock": any(split_spec(p)[1].wall_clock for p in args.planners if is_ompl(p)),
+                     "note": onote},
             "quick": args.quick, "notes": notes, "record_version": RECORD_VERSION, "code": bench.code,
             "runs_total": len(records), "executed_runs": bench.executed, "reused_runs": bench.reused,
             "error_runs": bench.errors, "wall_time_s": wall,

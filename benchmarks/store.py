@@ -24,20 +24,36 @@
     ``solution_clearance``, ``correct_solution``, ``status`` ENUM, ...); the
     ACO's per-iteration history is in ``progress`` (``best_cost`` etc.; OMPL
     keys progress by time, so ``time`` is the run's wall time scaled to
-    the iteration, ``iteration`` the iteration itself).
+    the iteration, ``iteration`` the iteration itself). The OMPL reference
+    planners (labels ``ompl-rrtstar@1s``, ...) put their anytime best-cost
+    trace there too, at its real times (seconds since the solve started) and
+    with OMPL's iteration counter; their runs carry ``time_budget`` /
+    ``iteration_budget``.
+
+    The schema is checked against the readers of the field: Planner Arena's
+    ``plannerarena.database.load_database`` (tests/test_ompl_tools.py) and the
+    tables OMPL's ``ompl_benchmark_statistics.py`` creates (whose
+    ``experiments.seed`` is ``VARCHAR(24)``, as here). Planner Arena takes the
+    run attributes from the fourth column of ``runs`` on and the experiment
+    parameters from the thirteenth column of ``experiments`` on, so the column
+    order of those tables matters.
+``ompl_logs/<scenario>.log``
+    The same runs in OMPL's benchmark *log* format (benchmarks/ompl_log.py).
 """
 
 from __future__ import annotations
 
 import fcntl
 import json
+import math
 import os
 import sqlite3
 import tempfile
 from pathlib import Path
 from typing import Iterable
 
-__all__ = ["RunStore", "StoreLocked", "write_json_atomic", "write_ompl_db", "OMPL_STATUS"]
+__all__ = ["RunStore", "StoreLocked", "write_json_atomic", "write_text_atomic", "write_ompl_db", "OMPL_STATUS",
+           "RUN_COLUMNS", "PROGRESS_COLUMNS", "run_values", "progress_rows"]
 
 
 class StoreLocked(RuntimeError):
@@ -160,7 +176,7 @@ CREATE TABLE experiments
     (id INTEGER PRIMARY KEY AUTOINCREMENT, name VARCHAR(512),
     totaltime REAL, timelimit REAL, memorylimit REAL, runcount INTEGER,
     version VARCHAR(128), hostname VARCHAR(1024), cpuinfo TEXT,
-    date DATETIME, seed INTEGER, setup TEXT);
+    date DATETIME, seed VARCHAR(24), setup TEXT);
 CREATE TABLE plannerConfigs
     (id INTEGER PRIMARY KEY AUTOINCREMENT,
     name VARCHAR(512) NOT NULL, settings TEXT);
@@ -221,17 +237,21 @@ RUN_COLUMNS = (
     ("max_acceleration", "REAL", lambda r: r.get("max_accel_mps2")),
     ("feasible", "BOOLEAN", lambda r: _b(r.get("feasible"))),
     ("min_vertical_gap", "REAL", lambda r: r.get("min_vertical_gap_m")),
+    ("time_budget", "REAL", lambda r: (r.get("info") or {}).get("time_budget_s") if r.get("stage") == "raw" else None),
+    ("iteration_budget", "INTEGER",
+     lambda r: (r.get("info") or {}).get("max_iterations") if r.get("stage") == "raw" else None),
     ("acoplan_status", "VARCHAR(32)", lambda r: r.get("status")),
     ("run_key", "VARCHAR(32)", lambda r: r.get("key")),
 )
 
+# (column, SQL type, history keys: the first present is used; the ACO's, then OMPL's)
 PROGRESS_COLUMNS = (
-    ("best_cost", "REAL", "best_so_far_m"),
-    ("iteration_best_cost", "REAL", "iteration_best_m"),
-    ("mean_cost", "REAL", "mean_m"),
-    ("iteration", "INTEGER", None),
-    ("finished_ants", "INTEGER", "finished"),
-    ("dead_ends", "INTEGER", "dead_ends"),
+    ("best_cost", "REAL", ("best_so_far_m", "best_cost_m")),
+    ("iteration_best_cost", "REAL", ("iteration_best_m",)),
+    ("mean_cost", "REAL", ("mean_m",)),
+    ("iteration", "INTEGER", ("iteration",)),
+    ("finished_ants", "INTEGER", ("finished",)),
+    ("dead_ends", "INTEGER", ("dead_ends",)),
 )
 
 
@@ -244,6 +264,39 @@ def _num(x):
         return float(x)
     except (TypeError, ValueError):
         return None
+
+
+def run_values(rec: dict) -> list:
+    """The values of :data:`RUN_COLUMNS` for one record (numbers, or strings for VARCHAR columns)."""
+    return [f(rec) if t.startswith("VARCHAR") else _num(f(rec)) for _, t, f in RUN_COLUMNS]
+
+
+def progress_rows(rec: dict) -> list[list]:
+    """``[time, *PROGRESS_COLUMNS]`` per history entry of a record, with distinct increasing times.
+
+    OMPL's history has times (seconds since the solve started); the ACO's has none, so the run's
+    time is spread over its iterations. The iteration is the entry's own, else its position (1-based).
+    """
+    hist = rec.get("history") or []
+    total = rec.get("time_s") or 0.0
+    n = len(hist)
+    rows, last = [], -1.0
+    for i, h in enumerate(hist):
+        t = h.get("time_s")
+        if t is None:
+            t = total * (i + 1) / n if total > 0 else float(i + 1)
+        t = float(t)
+        if t <= last:  # progress is keyed by (run, time): keep the samples distinct
+            t = math.nextafter(last, math.inf)
+        last = t
+        row = [t]
+        for c, _, keys in PROGRESS_COLUMNS:
+            v = next((h[k] for k in keys if h.get(k) is not None), None)
+            if v is None and c == "iteration" and not any(k in h for k in keys):
+                v = i + 1
+            row.append(_num(v))
+        rows.append(row)
+    return rows
 
 
 def write_ompl_db(path: str | Path, experiments: Iterable[dict], runs: list[dict]) -> None:
@@ -272,7 +325,7 @@ def write_ompl_db(path: str | Path, experiments: Iterable[dict], runs: list[dict
                             " hostname, cpuinfo, date, seed, setup) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
                             (e["name"], e.get("totaltime", 0.0), e.get("timelimit", 0.0), e.get("memorylimit", 0.0),
                              e.get("runcount", 0), e.get("version", "acoplan"), e.get("hostname", ""),
-                             e.get("cpuinfo", ""), e.get("date", ""), e.get("seed", 0), e.get("setup", "")))
+                             e.get("cpuinfo", ""), e.get("date", ""), str(e.get("seed", 0)), e.get("setup", "")))
                 exp_ids[e["scenario_hash"]] = cur.lastrowid
             planner_ids: dict[tuple, int] = {}
             cols = ", ".join(["experimentid", "plannerid"] + [f'"{c}"' for c, _, _ in RUN_COLUMNS])
@@ -286,27 +339,12 @@ def write_ompl_db(path: str | Path, experiments: Iterable[dict], runs: list[dict
                 if pk not in planner_ids:
                     cur.execute("INSERT INTO plannerConfigs (name, settings) VALUES (?, ?)", (name, settings))
                     planner_ids[pk] = cur.lastrowid
-                values = [exp_ids[r["scenario_hash"]], planner_ids[pk]] + [_num(f(r)) for _, _, f in RUN_COLUMNS]
-                # VARCHAR columns keep their strings
-                for i, (c, t, f) in enumerate(RUN_COLUMNS):
-                    if t.startswith("VARCHAR"):
-                        values[2 + i] = f(r)
+                values = [exp_ids[r["scenario_hash"]], planner_ids[pk]] + run_values(r)
                 cur.execute(f"INSERT INTO runs ({cols}) VALUES ({qs})", values)
                 runid = cur.lastrowid
-                hist = r.get("history") or []
-                if hist:
-                    total = r.get("time_s") or 0.0
-                    n = len(hist)
-                    rows = []
-                    for i, h in enumerate(hist):
-                        t = h.get("time_s")
-                        if t is None:
-                            t = total * (i + 1) / n if total > 0 else float(i + 1)
-                        row = [runid, float(t)]
-                        for c, _, src in PROGRESS_COLUMNS:
-                            row.append(i + 1 if src is None else _num(h.get(src)))
-                        rows.append(row)
-                    cur.executemany(f"INSERT OR IGNORE INTO progress ({pcols}) VALUES ({pqs})", rows)
+                rows = [[runid] + row for row in progress_rows(r)]
+                if rows:
+                    cur.executemany(f"INSERT INTO progress ({pcols}) VALUES ({pqs})", rows)
             con.commit()
         finally:
             con.close()

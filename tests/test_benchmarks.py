@@ -1,4 +1,4 @@
-"""The benchmark harness: CLI errors, outputs, OMPL database, resume, --jobs determinism."""
+"""The benchmark harness: CLI errors, outputs, OMPL database, resume, --jobs determinism, OMPL references."""
 
 from __future__ import annotations
 
@@ -19,6 +19,10 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data"
 SMALL = str(DATA / "small.toml")
 BROKEN = sorted((DATA / "broken").glob("*.toml"))
+#: the OMPL references of the quick fixture: a wall-clock budget (not reproducible) and an iteration cap
+QUICK_OMPL = ["--ompl-budgets", "0.1s", "300it"]
+OMPL_WALL = ("ompl-rrtstar@0.1s", "ompl-bitstar@0.1s")
+OMPL_ITER = ("ompl-rrtstar@300it", "ompl-bitstar@300it")
 
 
 def cli(*args, cwd=REPO):
@@ -78,7 +82,7 @@ def test_help_explains_every_option():
     r = cli("--help")
     assert r.returncode == 0
     for opt in ("--seeds", "--planners", "--out", "--jobs", "--quick", "--no-plots", "--stages",
-                "--refine-seeds", "--base-seed"):
+                "--refine-seeds", "--base-seed", "--ompl-budgets", "--ompl-seeds"):
         assert opt in r.stdout
 
 
@@ -164,7 +168,7 @@ def test_astar_only_run_resume_and_held_out_copy(tmp_path, capsys):
 def quick_runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("bench")
     out1, out2 = base / "jobs1", base / "jobs2"
-    common = [SMALL, "--quick", "--seeds", "2"]
+    common = [SMALL, "--quick", "--seeds", "2", *QUICK_OMPL]
     r1 = cli(*common, "--out", out1, "--jobs", "1")
     assert r1.returncode == 0, r1.stderr[-3000:]
     r2 = cli(*common, "--out", out2, "--jobs", "2", "--no-plots")
@@ -186,7 +190,7 @@ def test_quick_run_writes_everything(quick_runs):
     runs = load_runs(out)
     labels = {r["label"] for r in runs}
     for p in ("aco-traditional", "aco-heuristic", "aco-heuristic-evaporation", "aco-proposed", "astar",
-              "astar-layered"):
+              "astar-layered") + OMPL_WALL + OMPL_ITER:
         assert p in labels and f"spline({p})" in labels and f"refined({p})" in labels
         assert f"refined(spline({p}))" in labels
     assert "refined(straight)" in labels
@@ -201,6 +205,21 @@ def test_quick_run_writes_everything(quick_runs):
     assert all(len(r["history"]) == 20 for r in aco)  # quick: n_iterations 20
     refined = [r for r in runs if r["stage"] == "refined" and r["path_m"]]
     assert refined and all(len(r["times_s"]) == len(r["path_m"]) for r in refined)
+    # the OMPL references: 2 seeds (min(--seeds, 3)) per budget, seeds paired with the ACO's,
+    # refined from 1 seed (--quick), marked as references with their budget in the summary
+    for p in OMPL_WALL + OMPL_ITER:
+        raw = [r for r in runs if r["label"] == p]
+        assert [r["seed"] for r in raw] == [r["seed"] for r in aco], p
+        assert all(r["path_m"] and r["collision_free"] for r in raw), [r["message"] for r in raw]
+        assert len([r for r in runs if r["label"] == f"refined({p})"]) == 1
+    assert all(r["info"]["terminated_by"] == "iterations" and r["info"]["max_iterations"] == 300
+               for r in runs if r["label"] in OMPL_ITER)
+    assert "OMPL RRT* — reference, 0.1 s budget (`ompl-rrtstar@0.1s`) | 2 (ref.)" in summary
+    assert "OMPL BIT* — reference, 300 iterations budget (`ompl-bitstar@300it`)" in summary
+    assert "OMPL REFERENCE ROWS" in summary and "not deterministic" in summary
+    assert (out / "ompl_logs" / "small.log").is_file()
+    m = meta(out)
+    assert m["ompl"]["seeds"] == 2 and m["ompl"]["budgets"] == ["0.1s", "300it"] and m["ompl"]["wall_clock"]
 
 
 def test_ompl_database(quick_runs):
@@ -235,6 +254,11 @@ def test_ompl_database(quick_runs):
 
 
 def test_jobs_1_and_2_give_the_same_numbers(quick_runs):
+    """Every number is the same with --jobs 1 and 2, except those of OMPL under a wall-clock budget (and
+    their splines and refinements): how far OMPL gets in 0.1 s depends on the machine's load. Their keys
+    (what the run is) are the same; OMPL under an iteration cap is reproducible and compared too."""
+    from benchmarks.common import inner_planner
+
     out1, out2, _ = quick_runs
 
     def index(out):
@@ -242,19 +266,87 @@ def test_jobs_1_and_2_give_the_same_numbers(quick_runs):
 
     a, b = index(out1), index(out2)
     assert a.keys() == b.keys()
+    compared = set()
     for k in a:
         assert a[k]["key"] == b[k]["key"]
+        if inner_planner(k[0]) in OMPL_WALL:
+            continue
+        compared.add(inner_planner(k[0]))
         assert a[k]["length_m"] == b[k]["length_m"], k
         assert a[k]["iterations"] == b[k]["iterations"], k
         assert a[k]["path_m"] == b[k]["path_m"], k
         assert a[k]["collision_free"] == b[k]["collision_free"], k
+    assert set(OMPL_ITER) <= compared and "aco-proposed" in compared and "straight" in compared
 
 
 def test_resume_does_no_new_runs(quick_runs):
     out, _, _ = quick_runs
     n_lines = len((out / "runs.jsonl").read_text().splitlines())
-    r = cli(SMALL, "--quick", "--seeds", "2", "--out", out, "--jobs", "1", "--no-plots")
+    r = cli(SMALL, "--quick", "--seeds", "2", *QUICK_OMPL, "--out", out, "--jobs", "1", "--no-plots")
     assert r.returncode == 0, r.stderr[-2000:]
     m = meta(out)
     assert m["executed_runs"] == 0 and m["reused_runs"] == m["runs_total"] > 0
     assert len((out / "runs.jsonl").read_text().splitlines()) == n_lines
+
+
+# ------------------------------------------------------------------------- OMPL reference rows: options
+
+def test_default_planners_include_ompl_at_two_budgets_on_three_seeds():
+    args = bench_run.parse_args([SMALL])
+    ompl = [p for p in args.planners if p.startswith("ompl-")]
+    assert ompl == ["ompl-rrtstar@1s", "ompl-rrtstar@5s", "ompl-bitstar@1s", "ompl-bitstar@5s"]
+    assert args.planners[:6] == ["aco-traditional", "aco-heuristic", "aco-heuristic-evaporation", "aco-proposed",
+                                 "astar", "astar-layered"]
+    assert args.seeds == 10 and args.ompl_seeds == 3
+    q = bench_run.parse_args([SMALL, "--quick"])
+    assert [p for p in q.planners if p.startswith("ompl-rrtstar")] == ["ompl-rrtstar@0.2s", "ompl-rrtstar@0.5s"]
+    assert q.ompl_seeds == 2  # min(--seeds 2, 3)
+    assert bench_run.parse_args([SMALL, "--seeds", "2", "--ompl-seeds", "5"]).ompl_seeds == 2  # capped
+    assert bench_run.parse_args([SMALL, "--ompl-seeds", "10"]).ompl_seeds == 10
+    one = bench_run.parse_args([SMALL, "--planners", "ompl-rrtstar@2s", "ompl-bitstar", "--ompl-budgets", "300it"])
+    assert one.planners == ["ompl-rrtstar@2s", "ompl-bitstar@300it"]
+
+
+@pytest.mark.parametrize("argv", [["--ompl-budgets", "0"], ["--ompl-budgets", "fast"], ["--ompl-seeds", "0"],
+                                  ["--planners", "astar@1s"], ["--planners", "ompl-rrtstar@-1s"],
+                                  ["--planners", "ompl-prmstar@300it"], ["--planners", "ompl"]])
+def test_bad_ompl_arguments_exit_2(argv, tmp_path, capsys):
+    assert bench_run.main([SMALL, *argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error:" in err and "Traceback" not in err
+
+
+def test_ompl_run_keys_hold_the_budget_and_seeds_pair_with_the_aco():
+    from acoplan import Scenario
+    from benchmarks.common import resolve_scenario
+
+    args = bench_run.parse_args([SMALL, "--seeds", "4", "--planners", "aco-proposed", "ompl-rrtstar",
+                                 "--ompl-budgets", "1", "5s", "300it", "--refine-seeds", "2"])
+    ref = resolve_scenario(SMALL)
+    b = bench_run.Benchmark(args, [ref], {ref.sha256: Scenario.load(SMALL)}, store=None)
+    tasks = b.initial_tasks()
+    raw = [t for t in tasks if t["stage"] == "raw"]
+    ompl = [t for t in raw if t["planner"].startswith("ompl-")]
+    assert len(ompl) == 3 * 3  # 3 budgets x min(4, 3) seeds
+    assert len({t["key"] for t in raw}) == len(raw)  # the budget is part of the key
+    # the longest wall-clock runs are scheduled first (makespan); the order changes no number
+    assert [t["planner"] for t in tasks[:3]] == ["ompl-rrtstar@5s"] * 3
+    aco = {t["seed_index"]: t["seed"] for t in raw if t["planner"] == "aco-proposed"}
+    assert all(t["seed"] == aco[t["seed_index"]] for t in ompl)
+    opts = {t["planner"]: t["options"] for t in ompl}
+    assert opts["ompl-rrtstar@5s"] == {"time_s": 5.0, "max_iterations": None}
+    assert opts["ompl-rrtstar@300it"] == {"time_s": None, "max_iterations": 300}
+    assert b.refine_indices("ompl-rrtstar@1s") == range(2) and b.seed_indices("ompl-rrtstar@1s") == range(3)
+    # 1 straight + aco: 4 raw + 4 spline + 2x2 refined; each OMPL spec: 3 raw + 3 spline + 2x2 refined
+    assert b.total() == 1 + 12 + 3 * 10
+
+
+def test_without_ompl_the_default_run_drops_the_references(monkeypatch, tmp_path):
+    import acoplan.ompl_planners as op
+
+    monkeypatch.setattr(op, "ompl_available", lambda: False)
+    args = bench_run.parse_args([SMALL])
+    assert not [p for p in args.planners if p.startswith("ompl")]
+    assert args.ompl_dropped == ["ompl-rrtstar", "ompl-bitstar"]
+    # asked for by name, they are a usage error
+    assert bench_run.main([SMALL, "--planners", "ompl-rrtstar", "--out", str(tmp_path / "o")]) == 2

@@ -152,7 +152,7 @@ def test_unknown_and_unbound_names_and_bad_options(blocked):
         acoplan.plan(blocked, "ompl-prmstar", max_iterations=10)
     with pytest.raises(ValueError, match="unknown planner option 'Rnage'.*Range"):
         acoplan.plan(blocked, "ompl-rrtstar", planner_options={"Rnage": 100.0})
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="no option 'tme_s'.*time_s"):
         acoplan.plan(blocked, "ompl-rrtstar", tme_s=1.0)
 
 
