@@ -74,6 +74,15 @@ _PRUNE2 = 30.0
 @njit(cache=True)
 def _surface_distance(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey):
     """Distance from (px, py, pz) to the surface, searching horizontally within radius."""
+    return _surface_foot(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey)[2]
+
+
+@njit(cache=True)
+def _surface_foot(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey):
+    """Nearest surface point (u, v) within horizontal ``radius`` of (px, py), and its distance.
+
+    ``ex`` and ``ey`` are work buffers of shape (_N_MAX, P).
+    """
     # keep only the peaks that matter on the search disc (and Newton's reach of it)
     keep = np.empty(all_peaks.shape[0], dtype=np.int64)
     m = 0
@@ -159,7 +168,7 @@ def _surface_distance(base, all_peaks, px, py, pz, radius, n_stencil, ex, ey):
         # stop once the step is below 0.1 mm or descent stalls
         if not improved or (du * du + dv * dv) * step * step < 1e-8:
             break
-    return math.sqrt(f)
+    return u, v, math.sqrt(f)
 
 
 @njit(cache=True)

@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.sparse.csgraph import breadth_first_order
 
 import acoplan
 from acoplan import Scenario, aco
@@ -239,113 +238,11 @@ def test_kernel_eta_matches_the_formulas(cache, kind):
 
 
 def _reference_colony(graph, cfg, seed):
-    """The colony in plain Python from the pure formulas (no caches, no log domain, no offsets)."""
-    kseed = int(np.random.default_rng(seed).integers(0, 2**31 - 1))
-    rs = np.random.RandomState(kseed)  # numba's np.random is this same Mersenne Twister stream
-    grid = graph.grid
-    n = graph.n_nodes
-    cbar = grid.cell_m.mean()
-    pos = grid.positions(np.arange(n))
-    goal, start = graph.goal, graph.start
-    unit = np.linalg.norm(goal - start)
-    layered = graph.kind == "layered"
-    f = graph.n_layers - 1
-    csr = graph.to_csgraph()
-    alive = np.zeros(n + 2, dtype=bool)
-    alive[breadth_first_order(csr.T.tocsr(), n + 1, return_predecessors=False)] = True
-    if not cfg.prune_dead_ends:
-        alive[:] = True
-    to_goal = dict(zip(graph.goal_nodes.tolist(), graph.goal_cost_m.tolist()))
-    cheb = int(np.max(np.abs(grid.nearest_index(goal) - grid.nearest_index(start))))
-    max_steps = graph.n_layers if layered else (cfg.max_steps or 4 * cheb + 20)
-    theta_mode = "heading" if cfg.theta_mode == "heading" or (cfg.theta_mode == "auto" and not layered) else "printed"
+    """The colony in plain Python from the pure formulas (benchmarks.perf_reference keeps the one copy)."""
+    from benchmarks.perf_reference import reference_colony
 
-    def eta_of(p_cur, nxt, D, g_over_f):
-        Q = np.linalg.norm(nxt - goal, axis=1) / cbar
-        if cfg.improved_heuristic:
-            th = spatial_angle(p_cur, nxt, goal, mode=theta_mode)
-            chi = angle_factor(th, th, omega_coefficient(g_over_f, 1.0, cfg.omega0), cfg.chi_eps)
-            return heuristic_eta(D, Q, chi, dist_min=cfg.dist_min_cells)
-        kind = cfg.traditional_heuristic
-        D, Q = np.maximum(D, cfg.dist_min_cells), np.maximum(Q, cfg.dist_min_cells)
-        return 1.0 / (D ** (kind != "Q") * Q ** (kind != "D"))
-
-    def choose(tau_c, eta_c, al, be):
-        pr = transition_probabilities(tau_c, eta_c, al, be)
-        hit = np.flatnonzero(rs.random_sample() < np.cumsum(pr))
-        return int(hit[0]) if len(hit) else len(pr) - 1
-
-    tau = np.full(n, cfg.tau0)
-    best, best_nodes, hist = np.inf, [], []
-    for it in range(cfg.n_iterations):
-        R = it + 1
-        if cfg.dynamic_factors:
-            al = alpha_schedule(R, cfg.n_iterations, cfg.a, cfg.vartheta, cfg.schedule)
-            be = beta_schedule(R, cfg.n_iterations, cfg.b, cfg.vartheta, cfg.schedule)
-        else:
-            al, be = cfg.alpha, cfg.beta
-        ants = []
-        for _ in range(cfg.n_ants):
-            eta_s = eta_of(start, pos[graph.start_nodes], graph.start_cost_m / cbar, 0.0)
-            ok = alive[graph.start_nodes]
-            if not ok.any():
-                ants.append(None)
-                continue
-            cur = int(graph.start_nodes[ok][choose(tau[graph.start_nodes[ok]], eta_s[ok], al, be)])
-            length = float(graph.start_cost_m[graph.start_nodes == cur][0])
-            nodes = [cur]
-            if cfg.local_update:
-                tau[cur] = local_update(tau[cur], cfg.varsigma, cfg.tau0)
-            done = False
-            while True:
-                if cur in to_goal:
-                    length += to_goal[cur]
-                    done = True
-                    break
-                if len(nodes) > max_steps:
-                    break
-                ms = np.flatnonzero(graph.edge_ok[cur])
-                if len(ms) == 0:
-                    break
-                nxt = cur + graph.offsets[ms]
-                gf = (len(nodes) / f if f else 1.0) if layered else \
-                    float(np.clip(1 - np.linalg.norm(pos[cur] - goal) / unit, 0, 1))
-                eta = eta_of(pos[cur], pos[nxt], graph.dir_len_m[ms] / cbar, gf)
-                ok = alive[nxt] & ~np.isin(nxt, nodes)
-                if not ok.any():
-                    break
-                c = choose(tau[nxt[ok]], eta[ok], al, be)
-                cur = int(nxt[ok][c])
-                length += float(graph.dir_len_m[ms[ok][c]])
-                nodes.append(cur)
-                if cfg.local_update:
-                    tau[cur] = local_update(tau[cur], cfg.varsigma, cfg.tau0)
-            ants.append((length, nodes) if done else None)
-        done_ants = [a for a in ants if a is not None]
-        dtau = np.zeros(n)
-        for length, nodes in done_ants:
-            dtau[nodes] += deposit([length], cfg.C, unit)
-        it_best = min(done_ants, key=lambda a: a[0]) if done_ants else None
-        if cfg.normal_evaporation:
-            x = np.full(n, np.inf)
-            if it_best is not None:
-                bp = pos[it_best[1]]
-                if layered:
-                    g_of = graph.layer_of(np.arange(n))
-                    inside = (g_of >= 0) & (g_of < len(bp))
-                    x[inside] = np.linalg.norm(pos[inside] - bp[g_of[inside]], axis=1) / cbar
-                else:
-                    x = np.min(np.linalg.norm(pos[:, None, :] - bp[None], axis=2), axis=1) / cbar
-            rho = normal_rho(x, cfg.psi, cfg.sigma, cfg.mu, cfg.rho_min, cfg.rho_max)
-        else:
-            rho = cfg.rho_constant
-        tau = global_update(tau, rho, dtau)
-        if it_best is not None and it_best[0] < best:
-            best, best_nodes = it_best[0], list(it_best[1])
-        lens = [a[0] for a in done_ants]
-        hist.append((best, it_best[0] if it_best else np.inf, float(np.mean(lens)) if lens else np.inf,
-                     len(done_ants), cfg.n_ants - len(done_ants)))
-    return best, best_nodes, hist
+    r = reference_colony(graph, cfg, seed)
+    return r["length_m"], list(r["nodes"]), [tuple(h) for h in r["history"]]
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -38,78 +38,21 @@ import math
 import numpy as np
 from numba import njit
 
-from acoplan.terrain import Terrain, _height_derivs_one, _height_one
+from acoplan.terrain import _N_MAX, Terrain, _height_derivs_one, _height_one, _surface_foot
 
 __all__ = ["AnalyticDistance", "FclDistance", "make_distance"]
 
 
 @njit(cache=True)
 def _foot_one(base, peaks, px, py, pz, radius, n):
-    """Nearest surface point (u, v) within horizontal ``radius`` of (px, py), and its distance."""
-    best = np.inf
-    bu = px
-    bv = py
-    npk = peaks.shape[0]
-    ex = np.empty((n, npk))
-    ey = np.empty((n, npk))
-    for a in range(n):
-        u = px - radius + 2.0 * radius * a / (n - 1)
-        for i in range(npk):
-            d = (u - peaks[i, 0]) / peaks[i, 3]
-            ex[a, i] = peaks[i, 2] * math.exp(-d * d)
-    for b in range(n):
-        v = py - radius + 2.0 * radius * b / (n - 1)
-        for i in range(npk):
-            d = (v - peaks[i, 1]) / peaks[i, 4]
-            ey[b, i] = math.exp(-d * d)
-    for a in range(n):
-        u = px - radius + 2.0 * radius * a / (n - 1)
-        for b in range(n):
-            v = py - radius + 2.0 * radius * b / (n - 1)
-            h = base
-            for i in range(npk):
-                h += ex[a, i] * ey[b, i]
-            d2 = (u - px) ** 2 + (v - py) ** 2 + (h - pz) ** 2
-            if d2 < best:
-                best = d2
-                bu = u
-                bv = v
-    u = bu
-    v = bv
-    f = best
-    for _ in range(12):
-        h, hx, hy, hxx, hxy, hyy = _height_derivs_one(base, peaks, u, v)
-        r = h - pz
-        gu = (u - px) + r * hx
-        gv = (v - py) + r * hy
-        a11 = 1.0 + hx * hx + r * hxx
-        a12 = hx * hy + r * hxy
-        a22 = 1.0 + hy * hy + r * hyy
-        det = a11 * a22 - a12 * a12
-        if a11 <= 0.0 or det <= 1e-12:
-            a11 = 1.0 + hx * hx
-            a12 = hx * hy
-            a22 = 1.0 + hy * hy
-            det = a11 * a22 - a12 * a12
-        du = -(a22 * gu - a12 * gv) / det
-        dv = -(-a12 * gu + a11 * gv) / det
-        step = 1.0
-        improved = False
-        for _ls in range(8):
-            nu = u + step * du
-            nv = v + step * dv
-            nh = _height_one(base, peaks, nu, nv)
-            nf = (nu - px) ** 2 + (nv - py) ** 2 + (nh - pz) ** 2
-            if nf < f:
-                u = nu
-                v = nv
-                f = nf
-                improved = True
-                break
-            step *= 0.5
-        if not improved or (du * du + dv * dv) * step * step < 1e-10:
-            break
-    return u, v, math.sqrt(f)
+    """Nearest surface point (u, v) within horizontal ``radius`` of (px, py), and its distance.
+
+    acoplan's own search (stencil refined against the narrowest peak, then
+    damped Newton), so the optimiser and the final check agree.
+    """
+    ex = np.empty((_N_MAX, peaks.shape[0]))
+    ey = np.empty((_N_MAX, peaks.shape[0]))
+    return _surface_foot(base, peaks, px, py, pz, radius, n, ex, ey)
 
 
 @njit(cache=True)
