@@ -183,7 +183,10 @@ other (so each ant's local updates are seen by the next ant). The static part
 of log(eta) per (node, direction) - D, Q, theta and the mean theta of the
 node - is computed lazily in the kernel the first time an ant stands on a node
 and kept in a cache that lives as long as the graph, so it is never
-recomputed per ant, per iteration or per run. Pheromone is kept as
+recomputed per ant, per iteration or per run. The cache holds a row only for
+nodes an ant has visited (a node -> row index plus a table grown by
+doubling), so its memory follows the colony's reach rather than the grid's
+size. Pheromone is kept as
 log(tau) - G, with G a global log-evaporation offset: evaporating the untouched
 nodes is then one addition to G per iteration, and only the deposited or
 near-best nodes are visited. The offset cancels in Eq.1. Random numbers come
@@ -470,7 +473,7 @@ def _atan2_angle(ux, uy, uz, vx, vy, vz):
 
 
 @njit(cache=True)
-def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind, eps, dmin, heading, le, theta_buf):
+def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind, eps, dmin, heading, row, theta_buf):
     """The static part of log(eta) for every direction out of node n (Eq.4-8 without omega).
 
     ``heading``: theta is the angle at node n between the step and n->goal
@@ -490,7 +493,7 @@ def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind
     tsum = 0.0
     for m in range(nm):
         if not edge_ok[n, m]:
-            le[n, m] = -np.inf
+            row[m] = -np.inf
             continue
         vx = goal[0] - (i + directions[m, 0]) * cell[0]
         vy = goal[1] - (j + directions[m, 1]) * cell[1]
@@ -498,11 +501,11 @@ def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind
         D = max(dir_len[m] / cbar, dmin)  # Eq.5, cells
         Q = max(math.sqrt(vx * vx + vy * vy + vz * vz) / cbar, dmin)  # Eq.6, cells
         if kind == 1:
-            le[n, m] = -math.log(D) - math.log(Q)
+            row[m] = -math.log(D) - math.log(Q)
         elif kind == 2:
-            le[n, m] = -math.log(D)
+            row[m] = -math.log(D)
         elif kind == 3:
-            le[n, m] = -math.log(Q)
+            row[m] = -math.log(Q)
         else:
             if heading:  # the angle at node a between a->a+1 and a->E
                 th = _atan2_angle(ux, uy, uz, directions[m, 0] * cell[0], directions[m, 1] * cell[1],
@@ -511,14 +514,14 @@ def _fill_node(n, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind
                 th = _atan2_angle(ux, uy, uz, vx, vy, vz)
             theta_buf[m] = th
             tsum += th
-            le[n, m] = -math.log(D) - math.log(Q)
+            row[m] = -math.log(D) - math.log(Q)
         cnt += 1
     if kind == 0 and cnt > 0:
         # Eq.7 without omega (it cancels in Eq.1), Eq.4: log eta = -log D - log Q - log(theta + mean + eps)
         mean = tsum / cnt
         for m in range(nm):
             if edge_ok[n, m]:
-                le[n, m] -= math.log(theta_buf[m] + mean + eps)
+                row[m] -= math.log(theta_buf[m] + mean + eps)
 
 
 @njit(cache=True)
@@ -552,7 +555,7 @@ def _alive_kernel(edge_ok, offsets, goal_nodes):
 
 @njit(cache=True)
 def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
-            start_nodes, start_cost, start_le, to_goal, le, le_flag, kind, chi_eps, dmin, heading,
+            start_nodes, start_cost, start_le, to_goal, slot, table, used, kind, chi_eps, dmin, heading,
             layered, layer_axis, n_layers, max_steps, prune, alive,
             n_ants, n_iter, alphas, betas,
             normal_evap, rho_const, psi, sigma, mu, rho_min, rho_max, win_d, win_x,
@@ -651,10 +654,18 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
                     break
                 if np_ > max_steps:
                     break
-                if not le_flag[cur]:
+                if slot[cur] < 0:
+                    # first visit of this node by any ant of any run on the graph:
+                    # give it a row of the compact cache (grown by doubling)
+                    if used[0] == table.shape[0]:
+                        grown = np.empty((2 * table.shape[0], nm))
+                        grown[:used[0]] = table[:used[0]]
+                        table = grown
+                    slot[cur] = used[0]
+                    used[0] += 1
                     _fill_node(cur, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind,
-                               chi_eps, dmin, heading, le, theta_buf)
-                    le_flag[cur] = True
+                               chi_eps, dmin, heading, table[slot[cur]], theta_buf)
+                row = slot[cur]
                 cnt = 0
                 mx = -np.inf
                 for m in range(nm):
@@ -665,7 +676,7 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
                         continue
                     if not layered and visited[v] == stamp:
                         continue
-                    lw = alpha * ltau[v] + beta * le[cur, m]  # Eq.1 numerator, in logs
+                    lw = alpha * ltau[v] + beta * table[row, m]  # Eq.1 numerator, in logs
                     cand[cnt] = m
                     w[cnt] = lw
                     if lw > mx:
@@ -768,7 +779,8 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
             xdist[v] = np.inf
             tflag[v] = False
         G = G_new
-    return (best_nodes[:best_n].copy(), best_len, h_best, h_itbest, h_mean, h_fin, h_dead, steps_total, dead_at)
+    return (best_nodes[:best_n].copy(), best_len, h_best, h_itbest, h_mean, h_fin, h_dead, steps_total, dead_at,
+            table)
 
 
 # ----------------------------------------------------------------------------- caches
@@ -789,19 +801,24 @@ def theta_mode_for(config: ACOConfig, graph_kind: str) -> str:
     return "heading" if graph_kind == "grid26" else "printed"
 
 
-def _eta_cache(graph, kind: int, eps: float, dmin: float, heading: bool):
-    """The lazily filled static log(eta) table of a graph: (le (N, M) float64, filled (N,) bool)."""
+def _eta_cache(graph, kind: int, eps: float, dmin: float, heading: bool) -> list:
+    """The lazily filled static log(eta) cache of a graph: [slot (N,) int64, table (K, M), used (1,)].
+
+    Only nodes an ant has stood on get a row (``slot[n]`` >= 0), so memory
+    follows the colony's reach, not the grid's size. The kernel grows the
+    table and hands it back; ``run_aco`` stores it here.
+    """
     improved = kind == _K_IMPROVED
     key = (id(graph), kind, float(eps) if improved else 0.0, float(dmin), bool(heading) and improved)
     ent = _ETA_CACHE.get(key)
     if ent is None or ent[0] is not graph:
         if len(_ETA_CACHE) >= 8:
             _ETA_CACHE.pop(next(iter(_ETA_CACHE)))
-        le = np.empty(graph.edge_ok.shape, dtype=np.float64)
-        flag = np.zeros(graph.n_nodes, dtype=np.bool_)
-        ent = (graph, le, flag)
+        m = graph.edge_ok.shape[1]
+        ent = [graph, np.full(graph.n_nodes, -1, dtype=np.int64), np.empty((min(graph.n_nodes, 4096), m)),
+               np.zeros(1, dtype=np.int64)]
         _ETA_CACHE[key] = ent
-    return ent[1], ent[2]
+    return ent
 
 
 def _alive(graph) -> np.ndarray:
@@ -832,12 +849,12 @@ def node_log_eta(graph, node: int, config: ACOConfig = PROPOSED) -> np.ndarray:
     kernel uses, so it can be checked against the pure formulas.
     """
     ar = _arrays(graph)
-    le = np.empty((graph.n_nodes, graph.edge_ok.shape[1]))
+    row = np.empty(graph.edge_ok.shape[1])
     buf = np.empty(graph.edge_ok.shape[1])
     _fill_node(int(node), graph.edge_ok, ar["offsets"], ar["directions"], ar["dir_len"], ar["shape"], ar["cell"],
                ar["goal"], _kind_of(config), float(config.chi_eps), float(config.dist_min_cells),
-               theta_mode_for(config, graph.kind) == "heading", le, buf)
-    return le[int(node)].copy()
+               theta_mode_for(config, graph.kind) == "heading", row, buf)
+    return row
 
 
 def _start_log_eta(graph, cfg: ACOConfig) -> np.ndarray:
@@ -920,7 +937,7 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
         betas = np.full(cfg.n_iterations, float(cfg.beta))
     kind = _kind_of(cfg)
     heading = theta_mode_for(cfg, graph.kind) == "heading"
-    le, flag = _eta_cache(graph, kind, cfg.chi_eps, cfg.dist_min_cells, heading)
+    cache = _eta_cache(graph, kind, cfg.chi_eps, cfg.dist_min_cells, heading)
     start_le = _start_log_eta(graph, cfg).astype(np.float64)
     to_goal = np.full(graph.n_nodes, np.inf)
     # several links to one node cannot happen (windows are sets), but keep the shortest
@@ -933,7 +950,8 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
     out = _colony(graph.edge_ok, ar["offsets"], ar["directions"], ar["dir_len"], ar["shape"], ar["cell"],
                   np.asarray(graph.start, dtype=np.float64), ar["goal"],
                   np.ascontiguousarray(graph.start_nodes, dtype=np.int64),
-                  np.ascontiguousarray(graph.start_cost_m, dtype=np.float64), start_le, to_goal, le, flag,
+                  np.ascontiguousarray(graph.start_cost_m, dtype=np.float64), start_le, to_goal,
+                  cache[1], cache[2], cache[3],
                   kind, float(cfg.chi_eps), float(cfg.dist_min_cells), heading,
                   layered, int(graph.axis), int(graph.n_layers), max_steps, bool(cfg.prune_dead_ends), alive,
                   int(cfg.n_ants), int(cfg.n_iterations), alphas, betas,
@@ -941,7 +959,7 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None) -> dict:
                   float(cfg.mu), float(cfg.rho_min), float(cfg.rho_max), win_d, win_x,
                   bool(cfg.local_update), float(cfg.varsigma), float(cfg.tau0), float(cfg.C), unit, kseed)
     kernel_s = time.perf_counter() - t
-    nodes, best, h_best, h_it, h_mean, h_fin, h_dead, steps, dead_at = out
+    nodes, best, h_best, h_it, h_mean, h_fin, h_dead, steps, dead_at, cache[2] = out
     return dict(nodes=nodes, length_m=float(best), best_so_far=h_best, iteration_best=h_it, mean=h_mean,
                 finished=h_fin, dead_ends=h_dead, ant_steps=int(steps), kernel_s=kernel_s, kernel_seed=kseed,
                 max_steps=max_steps, dead_at=dead_at, theta_mode="heading" if heading else "printed")

@@ -129,10 +129,8 @@ def test_spline_checked_against_scenario_free():
     assert "collision-free" in res.message
 
 
-def test_spline_that_cuts_into_terrain_is_reported():
-    # A thin ridge on a raised plain (base 500 m). The polyline steps over it
-    # with long flat segments either side; the cubic through these nodes rings
-    # and swings far below the plain before and after the ridge.
+def _ridge_case():
+    """A thin ridge on a raised plain, and a collision-free polyline stepping over it."""
     sc = Scenario.from_dict({
         "name": "cut",
         "world": {"size_m": [2000.0, 1000.0, 1500.0], "cell_m": 50.0},
@@ -142,6 +140,14 @@ def test_spline_that_cuts_into_terrain_is_reported():
     })
     poly = np.array([[100.0, 500, 530], [760, 500, 530], [800, 500, 960], [1200, 500, 960],
                      [1240, 500, 530], [1900, 500, 530]])
+    return sc, poly
+
+
+def test_spline_that_cuts_into_terrain_is_reported():
+    # A thin ridge on a raised plain (base 500 m). The polyline steps over it
+    # with long flat segments either side; the cubic through these nodes rings
+    # and swings far below the plain before and after the ridge.
+    sc, poly = _ridge_case()
     from acoplan.collision import check_path
     assert check_path(sc, poly).collision_free  # the polyline is fine
     res = spline_path(poly, scenario=sc)
@@ -154,15 +160,7 @@ def test_spline_that_cuts_into_terrain_is_reported():
 
 
 def test_repair_keeps_clearance_and_nodes():
-    sc = Scenario.from_dict({
-        "name": "cut",
-        "world": {"size_m": [2000.0, 1000.0, 1500.0], "cell_m": 50.0},
-        "terrain": {"base_m": 500.0, "peaks": [{"x_m": 1000.0, "y_m": 500.0, "h_m": 400.0, "sx_m": 60.0,
-                                                 "sy_m": 400.0}]},
-        "mission": {"start_m": [100.0, 500.0, 530.0], "goal_m": [1900.0, 500.0, 530.0], "clearance_m": 20.0},
-    })
-    poly = np.array([[100.0, 500, 530], [760, 500, 530], [800, 500, 960], [1200, 500, 960],
-                     [1240, 500, 530], [1900, 500, 530]])
+    sc, poly = _ridge_case()
     plain = spline_path(poly, scenario=sc)
     fixed = spline_path(poly, scenario=sc, repair=True)
     assert plain.collision_free is False and plain.added_nodes == 0
