@@ -355,14 +355,15 @@ def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | N
 _MODEL_CACHE: dict = {}
 
 
-def scenario_model(scenario, reach_m: float | None = None) -> ClearanceModel:
-    """The (cached) clearance model of a scenario."""
-    key = (scenario.base_m, scenario.peaks, scenario.world.size_m, scenario.clearance_m, reach_m)
+def scenario_model(scenario, reach_m: float | None = None, clearance_m: float | None = None) -> ClearanceModel:
+    """The (cached) clearance model of a scenario (``clearance_m`` overrides the scenario's)."""
+    clr = scenario.clearance_m if clearance_m is None else float(clearance_m)
+    key = (scenario.base_m, scenario.peaks, scenario.world.size_m, clr, reach_m)
     m = _MODEL_CACHE.get(key)
     if m is None:
         if len(_MODEL_CACHE) > 16:
             _MODEL_CACHE.clear()
-        m = ClearanceModel(scenario.terrain, scenario.size, scenario.clearance_m, reach_m=reach_m)
+        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m)
         _MODEL_CACHE[key] = m
     return m
 

@@ -16,6 +16,11 @@ first and last node are kept exactly. Collinear nodes need no special case:
 with chord parametrisation each coordinate is then an affine function of
 ``s`` and the spline reproduces the straight line exactly (curvature 0).
 
+The samples are dense enough that the curve stays within 1 cm of the
+polyline through them (a rigorous bound, :func:`chord_error`), and the
+collision verdict certifies that polyline with the clearance plus that
+bound, so it holds for the curve itself, not only at the samples.
+
 A spline does not stay inside the corridor the polyline was checked in: it
 can overshoot and cut into a mountain the polyline avoided. With a scenario,
 :func:`spline_path` runs the certified :func:`acoplan.check_path` on the dense
@@ -42,10 +47,10 @@ from typing import Literal
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .collision import PathCheck, check_path
+from .collision import PathCheck, check_path, scenario_model
 from .metrics import dedupe
 
-__all__ = ["SplineResult", "spline_path", "spline_knots", "sample_spline", "spline_curvature"]
+__all__ = ["SplineResult", "spline_path", "spline_knots", "sample_spline", "spline_curvature", "chord_error"]
 
 Parametrization = Literal["chord", "centripetal", "uniform"]
 
@@ -136,14 +141,18 @@ def spline_curvature(spline: CubicSpline, s: np.ndarray) -> np.ndarray:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 1e-300)
 
 
-def sample_spline(spline: CubicSpline, knots: np.ndarray, nodes: np.ndarray, spacing_m: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def sample_spline(spline: CubicSpline, knots: np.ndarray, nodes: np.ndarray, spacing_m: float,
+                  chord_tol_m: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """Parameters and points with consecutive chord distance <= ``spacing_m``.
 
     Every knot is a sample (the node itself, bit-exact). Each knot interval is
     cut into pieces from an upper estimate of its arc length (speed sampled
     on a fine grid); any gap still above ``spacing_m`` is then bisected, so the
-    bound holds exactly on the returned points.
+    bound holds exactly on the returned points. Pieces are also bisected until
+    the curve is within ``chord_tol_m`` of the chord between samples: on a
+    piece of parameter length ds inside one knot interval the deviation is at
+    most ds^2/8 * max|r''|, and r'' of a cubic is linear there, so its largest
+    norm is at one of the two ends (see :func:`chord_error`).
     """
     if not (np.isfinite(spacing_m) and spacing_m > 0):
         raise ValueError(f"spacing_m must be a positive finite number, got {spacing_m!r}")
@@ -162,7 +171,7 @@ def sample_spline(spline: CubicSpline, knots: np.ndarray, nodes: np.ndarray, spa
     for _ in range(30):
         pts = spline(s)
         gap = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        bad = np.flatnonzero(gap > spacing_m)
+        bad = np.flatnonzero((gap > spacing_m) | (chord_error(spline, s) > chord_tol_m))
         if bad.size == 0:
             break
         s = np.sort(np.concatenate([s, 0.5 * (s[bad] + s[bad + 1])]))
@@ -171,6 +180,12 @@ def sample_spline(spline: CubicSpline, knots: np.ndarray, nodes: np.ndarray, spa
     idx = np.searchsorted(s, knots)
     pts[idx] = nodes
     return s, pts
+
+
+def chord_error(spline: CubicSpline, s: np.ndarray) -> np.ndarray:
+    """Upper bound of |curve - chord| on each sample piece [s_i, s_i+1] (pieces inside one knot interval)."""
+    acc = np.linalg.norm(spline(s, 2), axis=-1)
+    return np.diff(s) ** 2 / 8.0 * np.maximum(acc[:-1], acc[1:])
 
 
 def spline_path(path, parametrization: Parametrization = "chord", bc_type: str = "not-a-knot",
@@ -226,7 +241,13 @@ def _fit(nodes, parametrization, bc_type, spacing_m, scenario) -> SplineResult:
     s, pts = sample_spline(spline, knots, nodes, spacing_m)
     kappa = spline_curvature(spline, s)
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    chk = check_path(scenario, pts) if scenario is not None else None
+    chk = None
+    if scenario is not None:
+        # the curve strays at most chord_error from the sampled polyline, so the
+        # polyline is certified with that much more clearance
+        err = float(chord_error(spline, s).max()) if len(s) > 1 else 0.0
+        model = scenario_model(scenario, clearance_m=scenario.clearance_m + err)
+        chk = check_path(scenario, pts, model=model)
     return SplineResult(samples_m=pts, params=s, knots=knots, nodes_m=nodes, spline=spline,
                         curvature_per_m=kappa, max_curvature_per_m=float(kappa.max()) if kappa.size else 0.0,
                         length_m=length, parametrization=parametrization, bc_type=bc_type, check=chk)

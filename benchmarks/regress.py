@@ -466,9 +466,14 @@ def _run_spline(sc, path) -> dict:
     from acoplan.metrics import smoothness
     from acoplan.smoothing import spline_path
 
+    from .common import uniform_resample
+
     s = spline_path(path, scenario=sc)
+    # smoothness of a sampled curve grows with the sample count: measure it on
+    # a resample at the cell size (as benchmarks.run does), not on the samples
+    curve = uniform_resample(s.samples_m, float(min(sc.world.cell_m)))
     return {"success": True, "length_m": _finite(s.length_m), "max_curvature_per_m": _finite(s.max_curvature_per_m),
-            "smoothness": smoothness(s.samples_m), "collision_free": bool(s.collision_free),
+            "smoothness": smoothness(curve), "collision_free": bool(s.collision_free),
             "min_clearance_m": _finite(s.min_clearance_m)}
 
 

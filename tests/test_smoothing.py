@@ -75,7 +75,7 @@ def test_two_point_path_is_the_segment():
         off = d - np.outer(d @ u, u)
         assert np.abs(off).max() < 1e-9
         assert res.length_m == pytest.approx(np.linalg.norm(b - a))
-        assert res.max_curvature_per_m < 1e-9
+        assert res.max_curvature_per_m < 1e-8  # round-off: the curve is a straight line
 
 
 def test_collinear_path_is_straight():
@@ -86,7 +86,7 @@ def test_collinear_path_is_straight():
         d = res.samples_m - p[0]
         off = d - np.outer(d @ np.array([0.6, 0.0, 0.8]), [0.6, 0.0, 0.8])
         assert np.abs(off).max() < 1e-8
-        assert res.max_curvature_per_m < 1e-9
+        assert res.max_curvature_per_m < 1e-8  # round-off: the curve is a straight line
     # reversing direction along the line is still a (degenerate) straight curve
     res = spline_path(np.array([[0.0, 0, 0], [10, 0, 0], [20, 0, 0]]))
     assert res.max_curvature_per_m < 1e-12
