@@ -182,3 +182,19 @@ def test_acoplan_never_imports_trajopt_or_drake():
             "bad = [m for m in sys.modules if m.split('.')[0] in ('trajopt', 'pydrake')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
+
+
+def test_collision_free_verdict_holds_between_samples():
+    # the verdict is for the curve: evaluate it 20x denser than its samples
+    import acoplan
+
+    sc = Scenario.load("simple")
+    res = acoplan.plan(sc, "astar-layered")
+    spl = spline_path(res.path, scenario=sc, repair=True)
+    assert spl.collision_free
+    s = np.linspace(spl.params[0], spl.params[-1], 20 * len(spl.params))
+    pts = spl.spline(s)
+    gap = pts[:, 2] - sc.terrain.height(pts[:, 0], pts[:, 1])
+    assert gap.min() >= sc.clearance_m
+    low = pts[np.argsort(gap)[:200]]
+    assert sc.terrain.clearance(low).min() >= sc.clearance_m
