@@ -553,6 +553,22 @@ def _alive_kernel(edge_ok, offsets, goal_nodes):
     return alive
 
 
+@njit(cache=True, inline="always")
+def _roulette(cand, w, cnt, mx):
+    """Eq.1's draw: candidate c with probability exp(w[c] - mx) / sum (w holds log-weights; overwritten)."""
+    tot = 0.0
+    for c in range(cnt):
+        w[c] = math.exp(w[c] - mx)
+        tot += w[c]
+    u = np.random.random() * tot
+    acc = 0.0
+    for c in range(cnt):
+        acc += w[c]
+        if u < acc:
+            return cand[c]
+    return cand[cnt - 1]
+
+
 @njit(cache=True)
 def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
             start_nodes, start_cost, start_le, to_goal, slot, table, used, kind, chi_eps, dmin, heading,
@@ -624,18 +640,7 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
                 h_dead[it] += 1
                 dead_at[0] += 1
                 continue
-            tot = 0.0
-            for c in range(cnt):
-                w[c] = math.exp(w[c] - mx)
-                tot += w[c]
-            u = np.random.random() * tot
-            pick = cand[cnt - 1]
-            acc = 0.0
-            for c in range(cnt):
-                acc += w[c]
-                if u < acc:
-                    pick = cand[c]
-                    break
+            pick = _roulette(cand, w, cnt, mx)
             cur = start_nodes[pick]
             length = start_cost[pick]
             paths[a, 0] = cur
@@ -684,18 +689,7 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
                     cnt += 1
                 if cnt == 0:
                     break
-                tot = 0.0
-                for c in range(cnt):
-                    w[c] = math.exp(w[c] - mx)
-                    tot += w[c]
-                u = np.random.random() * tot
-                pick = cand[cnt - 1]
-                acc = 0.0
-                for c in range(cnt):
-                    acc += w[c]
-                    if u < acc:
-                        pick = cand[c]
-                        break
+                pick = _roulette(cand, w, cnt, mx)
                 v = cur + offsets[pick]
                 length += dir_len[pick]
                 paths[a, np_] = v

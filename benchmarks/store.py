@@ -136,18 +136,7 @@ def _atomic_target(path: Path):
 
 
 def write_json_atomic(path: str | Path, obj) -> None:
-    path = Path(path)
-    fd, tmp = _atomic_target(path)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(obj, fh, separators=(",", ":"), allow_nan=False)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n")
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
