@@ -22,6 +22,7 @@ from .planning import (PlannerInfo, PlanResult, PlanStatus, load_plugin, plan, p
 from .scenario import Scenario, ScenarioError  # noqa: E402
 from .terrain import PeakTerrain, Terrain, TerrainModel  # noqa: E402
 from .world import Problem, World, world_for  # noqa: E402
+from . import plots  # noqa: E402  (matplotlib is imported on first use)
 
 __all__ = [
     "Scenario",

@@ -3,9 +3,13 @@
 numba stamps a cached function with its own file only: a kernel that calls a
 compiled function of another module (every generic kernel calls a terrain
 kind's primitives) keeps its old machine code when that other module changes.
-So the cache of the whole package is dropped whenever any of its sources
-changes: at import, a hash of the sources is compared with the one stored
-beside the cache, and on a mismatch the package's cache files are removed.
+So the cache of the whole package is dropped whenever any source that can
+hold compiled code changes: at import, a hash of those sources is compared
+with the one stored beside the cache, and on a mismatch the package's cache
+files are removed. A source holds compiled code only if it uses numba or the
+package's kernel decorators (kernels capture globals from their own module,
+and call only compiled functions, which live in such modules), so editing a module without numba
+(the scenario loader, the world, the exports) keeps the compiled kernels.
 """
 
 from __future__ import annotations
@@ -22,9 +26,14 @@ def _sources() -> list[Path]:
     return sorted(p for p in _PKG.rglob("*.py") if "__pycache__" not in p.parts)
 
 
+def _compiled_sources() -> list[Path]:
+    marks = (b"numba", b"generic_kernel", b"njit")
+    return [p for p in _sources() if any(m in p.read_bytes() for m in marks)]
+
+
 def sources_hash() -> str:
     h = hashlib.sha256()
-    for p in _sources():
+    for p in _compiled_sources():
         h.update(str(p.relative_to(_PKG)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:20]

@@ -19,6 +19,13 @@ of slope G and the distance is at least min(R, gap / sqrt(1 + G^2)) with
 gap = z - h(x, y). G comes from a raster of |grad h| made rigorous by a
 Hessian term (see :class:`ClearanceModel`).
 
+A ceiling above ground (``max_agl_m``: z - h(x, y) <= max_agl_m, measured
+vertically) is certified the same way, on the margin m(p) = h(x, y) + max_agl_m - z:
+on a piece of horizontal length l and rise dz where |grad h| <= G, m is
+(G l + |dz|)-Lipschitz along the piece, so it stays >= (m(a) + m(b) - G l - |dz|) / 2;
+a piece is accepted when that is >= 0, otherwise bisected like the clearance.
+G is the local slope bound of the raster below, for a disc around the piece.
+
 FCL (python-fcl) holds the terrain as a BVH triangle mesh. FCL has no signed
 distance against a surface mesh (a point under it looks like a point above
 it), so :class:`FclTerrain` combines its distance and nearest points with the
@@ -40,8 +47,9 @@ __all__ = ["ClearanceModel", "PathCheck", "FclTerrain", "check_path"]
 
 # The cheap bound's parameters, packed: raster origin (x, y), raster spacing, the largest
 # slope bound over the raster, its radius (margin), a slope bound valid everywhere, and the
-# world's x/y extent (inside it the raster covers the margin disc of every point).
-_P_GX0, _P_GY0, _P_GDX, _P_GGLOB, _P_MARGIN, _P_GALL, _P_EXT_X, _P_EXT_Y = range(8)
+# world's x/y extent (inside it the raster covers the margin disc of every point), and the
+# ceiling above ground (inf: none).
+_P_GX0, _P_GY0, _P_GDX, _P_GGLOB, _P_MARGIN, _P_GALL, _P_EXT_X, _P_EXT_Y, _P_CEIL = range(9)
 
 
 @generic_kernel
@@ -161,14 +169,100 @@ def _certify_one(data, a, b, va, vb, exact_ends, clearance, resolution, prm, glo
     return True
 
 
+@generic_kernel
+def _slope_near(mx, my, half, prm, gloc, reach):
+    """A bound of |grad h| on the disc of radius ``half`` around (mx, my)."""
+    if not (0.0 <= mx <= prm[_P_EXT_X] and 0.0 <= my <= prm[_P_EXT_Y]):
+        return prm[_P_GALL]
+    gdx = prm[_P_GDX]
+    ix = min(max(int(round((mx - prm[_P_GX0]) / gdx)), 0), gloc.shape[1] - 1)
+    iy = min(max(int(round((my - prm[_P_GY0]) / gdx)), 0), gloc.shape[2] - 1)
+    # gloc[r] bounds the slope within reach[r] + gdx of its raster node, and the node is
+    # within gdx / sqrt(2) of (mx, my)
+    for r in range(reach.shape[0]):
+        if half <= reach[r]:
+            return gloc[r, ix, iy]
+    return prm[_P_GALL]
+
+
+@generic_kernel
+def _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st):
+    """Is a[e] -> b[e] under the ceiling everywhere (z - h <= prm[_P_CEIL])? Certified."""
+    ceiling = prm[_P_CEIL]
+    m0 = t_height(data, a[e, 0], a[e, 1]) + ceiling - a[e, 2]
+    m1 = t_height(data, b[e, 0], b[e, 1]) + ceiling - b[e, 2]
+    if not (m0 >= 0.0 and m1 >= 0.0):
+        return False
+    st[0, 0] = a[e, 0]
+    st[0, 1] = a[e, 1]
+    st[0, 2] = a[e, 2]
+    st[0, 3] = b[e, 0]
+    st[0, 4] = b[e, 1]
+    st[0, 5] = b[e, 2]
+    st[0, 6] = m0
+    st[0, 7] = m1
+    top = 1
+    while top > 0:
+        top -= 1
+        x0 = st[top, 0]
+        y0 = st[top, 1]
+        z0 = st[top, 2]
+        x1 = st[top, 3]
+        y1 = st[top, 4]
+        z1 = st[top, 5]
+        w0 = st[top, 6]
+        w1 = st[top, 7]
+        lxy = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)
+        dz = abs(z1 - z0)
+        mx = 0.5 * (x0 + x1)
+        my = 0.5 * (y0 + y1)
+        g = _slope_near(mx, my, 0.5 * lxy, prm, gloc, reach)
+        if 0.5 * (w0 + w1 - g * lxy - dz) >= 0.0:
+            continue
+        if math.sqrt(lxy * lxy + dz * dz) <= resolution or top + 2 > st.shape[0]:
+            return False
+        mz = 0.5 * (z0 + z1)
+        wm = t_height(data, mx, my) + ceiling - mz
+        if not wm >= 0.0:
+            return False
+        st[top, 3] = mx
+        st[top, 4] = my
+        st[top, 5] = mz
+        st[top, 7] = wm
+        st[top + 1, 0] = mx
+        st[top + 1, 1] = my
+        st[top + 1, 2] = mz
+        st[top + 1, 3] = x1
+        st[top + 1, 4] = y1
+        st[top + 1, 5] = z1
+        st[top + 1, 6] = wm
+        st[top + 1, 7] = w1
+        top += 2
+    return True
+
+
 @generic_kernel(nogil=True)
 def _certify_kernel(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap):
-    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free?"""
+    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free (and under the ceiling)?"""
+    ne = a.shape[0]
+    ok = np.zeros(ne, dtype=np.bool_)
+    st = np.empty((128, 8))
+    ceiling = math.isfinite(prm[_P_CEIL])
+    for e in range(ne):
+        ok[e] = _certify_one(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap, e, st)
+        if ok[e] and ceiling:
+            ok[e] = _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st)
+    return ok
+
+
+@generic_kernel(nogil=True)
+def _ceiling_kernel(data, a, b, resolution, prm, gloc, reach):
+    """For each segment a[e] -> b[e]: is it under the ceiling everywhere?"""
     ne = a.shape[0]
     ok = np.zeros(ne, dtype=np.bool_)
     st = np.empty((128, 8))
     for e in range(ne):
-        ok[e] = _certify_one(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap, e, st)
+        ok[e] = _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st)
     return ok
 
 
@@ -216,13 +310,20 @@ class ClearanceModel:
     resolution_m : float
         Bisection stops below this segment length (a piece still uncertified
         there counts as blocked).
+    max_agl_m : float, optional
+        A ceiling above ground: points with z - h(x, y) > max_agl_m are not
+        free, and segments are certified under it (module docstring). None: no
+        ceiling. :meth:`values` stays the clearance alone.
     """
 
     def __init__(self, terrain: TerrainModel, extent_m, clearance_m: float, reach_m: float | None = None,
-                 resolution_m: float = 0.5):
+                 resolution_m: float = 0.5, max_agl_m: float | None = None):
         self.terrain = terrain
         self.extent = np.asarray(extent_m, dtype=float)
         self.clearance_m = float(clearance_m)
+        if max_agl_m is not None and not (float(max_agl_m) >= 0.0 and math.isfinite(float(max_agl_m))):
+            raise ValueError(f"max_agl_m must be a finite non-negative number or None, got {max_agl_m!r}")
+        self.max_agl_m = None if max_agl_m is None else float(max_agl_m)
         self.reach_m = float(reach_m if reach_m is not None else clearance_m + 300.0)
         self.resolution_m = float(resolution_m)
         self.margin_m = 2.0 * self.reach_m
@@ -247,14 +348,18 @@ class ClearanceModel:
             half = int(math.ceil((r + 2 * d) / d))
             layers.append(maximum_filter(upper, size=2 * half + 1, mode="nearest"))
         self._gloc = np.ascontiguousarray(np.stack(layers))
+        ceiling = np.inf if self.max_agl_m is None else self.max_agl_m
         self._prm = np.array([xs[0], ys[0], d, float(upper.max()) if upper.size else 0.0, self.margin_m,
-                              float(self.terrain.slope_bound()), self.extent[0], self.extent[1]], dtype=np.float64)
+                              float(self.terrain.slope_bound()), self.extent[0], self.extent[1], ceiling],
+                             dtype=np.float64)
+        self._prm_no_ceiling = self._prm.copy()
+        self._prm_no_ceiling[_P_CEIL] = np.inf
         self._cap = max(4 * self.reach_m, 1.0)
 
     # -- point queries ------------------------------------------------------------
-    def _args(self):
+    def _args(self, ceiling: bool = True):
         """What the compiled kernels take after the terrain data: (prm, gloc, reach, cap)."""
-        return (self._prm, self._gloc, self._reaches, self._cap)
+        return (self._prm if ceiling else self._prm_no_ceiling, self._gloc, self._reaches, self._cap)
 
     def values(self, points, need: float | None = None) -> np.ndarray:
         """Certified lower bounds of clearance, exact wherever the cheap bound is below ``need``.
@@ -285,12 +390,37 @@ class ClearanceModel:
                 best = np.maximum(best, np.minimum(reach, gap / np.sqrt(1 + g * g)))
         return np.where(gap <= 0, gap, best)
 
-    def points_free(self, points) -> np.ndarray:
-        return self.values(points) >= self.clearance_m
+    def points_free(self, points, ceiling: bool = True) -> np.ndarray:
+        """Clear of the terrain (and, with ``ceiling``, under the ceiling)?"""
+        ok = self.values(points) >= self.clearance_m
+        if ceiling and self.max_agl_m is not None:
+            ok &= self.points_under_ceiling(points)
+        return ok
+
+    def points_under_ceiling(self, points) -> np.ndarray:
+        """z - h(x, y) <= max_agl_m (all True without a ceiling)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.max_agl_m is None:
+            return np.ones(len(p), dtype=bool)
+        return self.terrain.vertical_gap(p) <= self.max_agl_m
 
     # -- segment queries ----------------------------------------------------------
-    def segments_free(self, a, b, va=None, vb=None, exact_ends: bool = False) -> np.ndarray:
-        """Is each segment a[i] -> b[i] free? Certified (see module docstring).
+    def segments_under_ceiling(self, a, b) -> np.ndarray:
+        """Is each segment a[i] -> b[i] under the ceiling everywhere? Certified; all True without one."""
+        a = np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, 3))
+        b = np.ascontiguousarray(np.asarray(b, dtype=np.float64).reshape(-1, 3))
+        if a.shape != b.shape:
+            raise ValueError(f"segment endpoint arrays differ in shape: {a.shape} vs {b.shape}")
+        if self.max_agl_m is None:
+            return np.ones(len(a), dtype=bool)
+        data = self.terrain.data
+        kernel = for_data(_ceiling_kernel, data)
+        args = (self.resolution_m, self._prm, self._gloc, self._reaches)
+        return _split(len(a), lambda i, j: kernel(data, a[i:j], b[i:j], *args))
+
+    def segments_free(self, a, b, va=None, vb=None, exact_ends: bool = False, ceiling: bool = True) -> np.ndarray:
+        """Is each segment a[i] -> b[i] free (and, with ``ceiling``, under the ceiling)? Certified
+        (see module docstring).
 
         ``va``/``vb`` may carry known lower bounds of the endpoint clearances;
         ``exact_ends`` says they are as good as they get (exact where it
@@ -304,15 +434,15 @@ class ClearanceModel:
         vb = np.full(len(b), -np.inf) if vb is None else np.ascontiguousarray(vb, dtype=np.float64)
         data = self.terrain.data
         kernel = for_data(_certify_kernel, data)
-        args = (bool(exact_ends), self.clearance_m, self.resolution_m) + tuple(self._args())
+        args = (bool(exact_ends), self.clearance_m, self.resolution_m) + tuple(self._args(ceiling))
         return _split(len(a), lambda i, j: kernel(data, a[i:j], b[i:j], va[i:j], vb[i:j], *args))
 
-    def path_free(self, path) -> np.ndarray:
-        """Per segment of a polyline: is it free?"""
+    def path_free(self, path, ceiling: bool = True) -> np.ndarray:
+        """Per segment of a polyline: is it free (and under the ceiling)?"""
         p = np.asarray(path, dtype=float).reshape(-1, 3)
         if len(p) < 2:
-            return self.points_free(p)
-        return self.segments_free(p[:-1], p[1:])
+            return self.points_free(p, ceiling)
+        return self.segments_free(p[:-1], p[1:], ceiling=ceiling)
 
 
 @dataclass(frozen=True)
@@ -338,6 +468,11 @@ class PathCheck:
     first_bad_segment: int | None
     inside_world: bool
     message: str
+    # height above ground (z - h(x, y)) over the same samples, and the certified verdict on the
+    # ceiling (True without one; collision_free includes it)
+    min_agl_m: float = float("nan")
+    max_agl_m: float = float("nan")
+    under_ceiling: bool = True
 
     @staticmethod
     def clearance_cap_m(scenario) -> float:
@@ -407,8 +542,14 @@ def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | N
         def at(g):
             return p[g]
     model = model or scenario_model(scenario)
-    seg_ok = model.path_free(p) if len(p) > 1 else model.points_free(p)
-    bad = np.flatnonzero(~seg_ok)
+    clear_ok = model.path_free(p, ceiling=False)
+    if model.max_agl_m is None:
+        ceil_ok = np.ones_like(clear_ok)
+    elif len(p) > 1:
+        ceil_ok = model.segments_under_ceiling(p[:-1], p[1:])
+    else:
+        ceil_ok = model.points_under_ceiling(p)
+    bad = np.flatnonzero(~(clear_ok & ceil_ok))
 
     cap = PathCheck.clearance_cap_m(scenario)
     clearance = scenario.terrain.clearance
@@ -426,9 +567,16 @@ def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | N
 
     # certified lower bounds of every sample (the cheap cone bound: no exact clearance)
     lb = np.empty(total)
+    agl_lo, agl_hi, agl_hi_at = np.inf, -np.inf, -1
     for g0 in range(0, total, chunk):
         g = np.arange(g0, min(total, g0 + chunk))
-        lb[g0:g0 + len(g)] = model.values(at(g), need=-np.inf)
+        pts = at(g)
+        lb[g0:g0 + len(g)] = model.values(pts, need=-np.inf)
+        agl = scenario.terrain.vertical_gap(pts)
+        agl_lo = min(agl_lo, float(agl.min()))
+        j = int(np.argmax(agl))
+        if agl[j] > agl_hi:
+            agl_hi, agl_hi_at = float(agl[j]), int(g[j])
     # Branch and bound on the samples' exact clearance V (the capped search, exact below the
     # cap): lb <= V (up to round-off: the slack), so the samples with lb > U, for U the smallest
     # V found so far, cannot hold the minimum (nor tie with it), and neither can those with
@@ -460,36 +608,48 @@ def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | N
     inside = bool(((p >= -tol) & (p <= size + tol)).all())
     free = bool(len(bad) == 0) and inside
     if free:
-        msg = "collision-free"
+        msg = "collision-free" if model.max_agl_m is None else \
+            f"collision-free and under the ceiling ({model.max_agl_m:g} m above ground)"
     elif not inside:
         msg = "path leaves the world box"
     else:
         i = int(bad[0])
-        msg = (f"segment {i} ({p[i].round(1).tolist()} -> {p[min(i + 1, len(p) - 1)].round(1).tolist()}) "
-               f"comes closer than {scenario.clearance_m} m to the terrain; min clearance "
-               f"{clr:.1f} m at {worst.round(1).tolist()}")
+        seg = f"segment {i} ({p[i].round(1).tolist()} -> {p[min(i + 1, len(p) - 1)].round(1).tolist()})"
+        if not clear_ok[i]:
+            msg = (f"{seg} comes closer than {scenario.clearance_m} m to the terrain; min clearance "
+                   f"{clr:.1f} m at {worst.round(1).tolist()}")
+        else:
+            msg = (f"{seg} rises above the ceiling of {model.max_agl_m:g} m above ground; max height above "
+                   f"ground {agl_hi:.1f} m at {at(np.array([agl_hi_at]))[0].round(1).tolist()}")
     return PathCheck(free, float(clr), tuple(float(v) for v in worst),
-                     None if len(bad) == 0 else int(bad[0]), inside, msg)
+                     None if len(bad) == 0 else int(bad[0]), inside, msg,
+                     min_agl_m=float(agl_lo), max_agl_m=float(agl_hi), under_ceiling=bool(ceil_ok.all()))
 
 
 _MODEL_CACHE: dict = {}
 
 
-def scenario_model(scenario, reach_m: float | None = None, clearance_m: float | None = None) -> ClearanceModel:
-    """The (cached) clearance model of a scenario (``clearance_m`` overrides the scenario's).
+_SAME = object()
 
-    With the scenario's own clearance it is its world's model (:func:`acoplan.world.world_for`)."""
+
+def scenario_model(scenario, reach_m: float | None = None, clearance_m: float | None = None,
+                   max_agl_m=_SAME) -> ClearanceModel:
+    """The (cached) clearance model of a scenario (``clearance_m`` and ``max_agl_m`` override the
+    scenario's; ``max_agl_m=None`` is no ceiling).
+
+    With the scenario's own clearance and ceiling it is its world's model (:func:`acoplan.world.world_for`)."""
     clr = scenario.clearance_m if clearance_m is None else float(clearance_m)
-    if reach_m is None and clr == scenario.clearance_m:
+    ceiling = scenario.vehicle.max_agl_m if max_agl_m is _SAME else max_agl_m
+    if reach_m is None and clr == scenario.clearance_m and ceiling == scenario.vehicle.max_agl_m:
         from .world import world_for  # (the world module builds on this one)
 
         return world_for(scenario).model
-    key = (scenario.terrain.key, scenario.world.size_m, clr, reach_m)
+    key = (scenario.terrain.key, scenario.world.size_m, clr, reach_m, ceiling)
     m = _MODEL_CACHE.get(key)
     if m is None:
         if len(_MODEL_CACHE) > 16:
             _MODEL_CACHE.clear()
-        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m)
+        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m, max_agl_m=ceiling)
         _MODEL_CACHE[key] = m
     return m
 

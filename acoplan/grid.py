@@ -116,6 +116,8 @@ def build_grid_nodes(model: ClearanceModel, size_m, cell_m) -> Grid:
         flat_val[bi] = np.maximum(flat_val[bi], vals)
         value = flat_val.reshape(shape)
     free = value >= model.clearance_m
+    if model.max_agl_m is not None:
+        free &= gap <= model.max_agl_m  # above the ceiling: not traversable
     return Grid(shape=shape, cell_m=cell, free=free, value=value, model=model)
 
 
@@ -253,11 +255,44 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
                 vb = val[dst][loc]
                 res = grid.model.segments_free(a, b, va, vb, exact_ends=True)
                 sure[loc] = res
+            if grid.model.max_agl_m is not None:
+                sure = _under_ceiling(grid, src, off, sure, unsure)
             full = np.zeros(grid.shape, dtype=bool)
             full[src] = sure
         done[key] = full
         edge_ok[:, d] = full.ravel()
     return edge_ok
+
+
+def _under_ceiling(grid: Grid, src, off, sure: np.ndarray, checked: np.ndarray) -> np.ndarray:
+    """``sure`` without the edges that rise above the ceiling between their two (free) ends.
+
+    Edges in ``checked`` went through segments_free, which certified the ceiling already.
+    The rest: an edge whose ends are low enough under the ceiling for the slope bound
+    over the whole raster is settled at once (module docstring of acoplan.collision),
+    the others are certified one by one."""
+    model = grid.model
+    todo = sure & ~checked
+    if not todo.any():
+        return sure
+    cell = grid.cell_m
+    lxy = float(np.hypot(off[0] * cell[0], off[1] * cell[1]))
+    dz = abs(off[2] * cell[2])
+    loc = np.nonzero(todo)
+    ijk = np.stack(loc, axis=-1) + np.array([s.start for s in src])
+    a = ijk * cell
+    b = (ijk + off) * cell
+    h = model.terrain.heights_at(np.concatenate([a[:, :2], b[:, :2]]))
+    margin = h + model.max_agl_m - np.concatenate([a[:, 2], b[:, 2]])
+    m_a, m_b = margin[:len(a)], margin[len(a):]
+    g = float(model._prm[3])  # the slope bound over the whole raster
+    ok = 0.5 * (m_a + m_b - g * lxy - dz) >= 0.0
+    if not ok.all():
+        rest = np.flatnonzero(~ok)
+        ok[rest] = model.segments_under_ceiling(a[rest], b[rest])
+    out = sure.copy()
+    out[loc] = ok
+    return out
 
 
 def core_columns(core: "GraphCore") -> dict:

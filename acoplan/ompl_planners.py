@@ -53,7 +53,8 @@ import time
 
 import numpy as np
 
-from .collision import _certify_kernel, _value_one
+from .collision import _P_CEIL, _certify_kernel, _value_one
+from .terrain import t_height
 from .terrain.jit import for_data, generic_kernel
 from .planning import PlanResult, _no_path, register_planner
 
@@ -182,6 +183,8 @@ def _point_free(x, y, z, data, box, prm, gloc, reach, cap):
     if not (-1e-6 <= x <= box[2] + 1e-6 and -1e-6 <= y <= box[3] + 1e-6 and -1e-6 <= z <= box[4] + 1e-6):
         return False
     c = box[0]
+    if z - t_height(data, x, y) > prm[_P_CEIL]:  # above the ceiling above ground (inf: none)
+        return False
     return _value_one(data, x, y, z, c, prm, gloc, reach, cap) >= c
 
 

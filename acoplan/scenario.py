@@ -18,6 +18,10 @@ A scenario is a TOML file (the keys are a public interface)::
     v_max_mps = 20.0
     a_max_mps2 = 4.0
     min_turn_radius_m = 200.0
+    # optional altitude limits (absent: no limit)
+    # max_agl_m = 120.0           # ceiling above ground level, z - h(x, y)
+    # max_climb_mps = 5.0         # vertical speed up
+    # max_sink_mps = 3.0          # vertical speed down
 
 A DEM world takes its terrain from a GeoTIFF (any raster GDAL reads, any CRS;
 see docs/raster.md)::
@@ -71,7 +75,10 @@ only refuse absurd values (the memory guard for grids lives in the planners):
   clear of the terrain (:meth:`Scenario.validate`).
 * ``mission.clearance_m``: in [0, 1e4] m.
 * ``vehicle.v_max_mps`` in [1e-3, 1000] m/s, ``vehicle.a_max_mps2`` in
-  [1e-3, 1000] m/s^2, ``vehicle.min_turn_radius_m`` in [1e-3, 1e6] m.
+  [1e-3, 1000] m/s^2, ``vehicle.min_turn_radius_m`` in [1e-3, 1e6] m;
+  optional ``vehicle.max_agl_m`` in [1e-3, 1e5] m and not below
+  ``mission.clearance_m``, ``vehicle.max_climb_mps`` and ``max_sink_mps`` in
+  [1e-3, 1000] m/s. Start and goal must be under the ceiling.
 * DEM worlds: ``world.top_m`` in (0, 1e5] m; ``terrain.bounds`` and
   ``bounds_lonlat`` 4 finite numbers (west, south, east, north); ``band`` an
   integer >= 1; ``resample_m`` in [0.01, 1e5] m; ``crs`` a projected CRS in
@@ -141,6 +148,11 @@ VEHICLE_RANGES = {  # key: (lowest, highest, unit)
     "a_max_mps2": (1e-3, 1000.0, "m/s^2"),
     "min_turn_radius_m": (1e-3, 1e6, "m"),
 }
+ALTITUDE_LIMIT_RANGES = {  # the optional vehicle limits: key: (lowest, highest, unit)
+    "max_agl_m": (1e-3, 1e5, "m"),
+    "max_climb_mps": (1e-3, 1000.0, "m/s"),
+    "max_sink_mps": (1e-3, 1000.0, "m/s"),
+}
 MAX_NAME_CHARS = 200
 MAX_DESCRIPTION_CHARS = 20_000
 
@@ -188,9 +200,23 @@ class World:
 
 @dataclass(frozen=True)
 class Vehicle:
+    """What the vehicle can fly. The altitude limits are optional: None means no limit.
+
+    ``max_agl_m`` is a ceiling above ground level (z - h(x, y) <= max_agl_m, measured
+    vertically, as the legal limits are); ``max_climb_mps`` / ``max_sink_mps`` bound the
+    vertical speed up / down. The ceiling binds every planner and check; the rates bind the
+    refined trajectory (a planner's path has no time)."""
+
     v_max_mps: float = 20.0
     a_max_mps2: float = 4.0
     min_turn_radius_m: float = 200.0
+    max_agl_m: float | None = None
+    max_climb_mps: float | None = None
+    max_sink_mps: float | None = None
+
+    def to_dict(self) -> dict:
+        """The file's keys; absent limits are left out (TOML has no null)."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
 
 _TOP_KEYS = ("name", "description", "world", "terrain", "mission", "vehicle", "geo")
@@ -198,7 +224,7 @@ _SECTION_KEYS = {  # section: (required keys, optional keys) of a peak world
     "world": (("size_m", "cell_m"), ()),
     "terrain": ((), ("base_m", "peaks")),
     "mission": (("start_m", "goal_m", "clearance_m"), ()),
-    "vehicle": (("v_max_mps", "a_max_mps2", "min_turn_radius_m"), ()),
+    "vehicle": (("v_max_mps", "a_max_mps2", "min_turn_radius_m"), ("max_agl_m", "max_climb_mps", "max_sink_mps")),
     "geo": (("origin_lat_deg", "origin_lon_deg"), ()),
 }
 _OPTIONAL_SECTIONS = ("vehicle", "geo")
@@ -699,7 +725,17 @@ class Scenario:
             for k, (lo, hi, unit) in VEHICLE_RANGES.items():
                 if k in v:
                     vals[k] = r.number(v[k], f"vehicle.{k}", positive=True, lo=lo, hi=hi, unit=unit)
-            if len(vals) == len(VEHICLE_RANGES) and all(x is not _BAD for x in vals.values()):
+            for k, (lo, hi, unit) in ALTITUDE_LIMIT_RANGES.items():
+                if k in v:
+                    vals[k] = r.number(v[k], f"vehicle.{k}", positive=True, lo=lo, hi=hi, unit=unit)
+            agl = vals.get("max_agl_m")
+            if agl is not None and agl is not _BAD and clearance is not _BAD and agl < clearance:
+                # on flat ground the distance to the surface is the height above it: no point
+                # can be both clear of the terrain and under the ceiling
+                r.add("vehicle.max_agl_m", f"the ceiling above ground ({agl:g} m) is below mission.clearance_m "
+                                           f"({clearance:g} m): no point is both clear and under it")
+                vals["max_agl_m"] = _BAD
+            if all(k in vals for k in VEHICLE_RANGES) and all(x is not _BAD for x in vals.values()):
                 vehicle = Vehicle(**vals)
 
         if world is _BAD or peaks is _BAD or base is _BAD or clearance is _BAD or (is_dem and dem is _BAD):
@@ -940,6 +976,10 @@ class Scenario:
         if clr < self.clearance_m:
             return [f"{list(pt)} is {clr:.1f} m from the terrain, closer than mission.clearance_m = "
                     f"{self.clearance_m} by {self.clearance_m - clr:.1f} m"]
+        ceiling = self.vehicle.max_agl_m
+        if ceiling is not None and gap > ceiling:
+            return [f"{list(pt)} is {gap:.1f} m above the ground, over the ceiling vehicle.max_agl_m = "
+                    f"{ceiling:g} m by {gap - ceiling:.1f} m (terrain height {p[2] - gap:.1f} m there)"]
         return []
 
     def validate(self) -> None:
@@ -964,7 +1004,7 @@ class Scenario:
             "world": {"size_m": list(self.world.size_m), "cell_m": list(self.world.cell_m)},
             "terrain": {"base_m": self.base_m, "peaks": [dataclasses.asdict(p) for p in self.peaks]},
             "mission": {"start_m": list(self.start_m), "goal_m": list(self.goal_m), "clearance_m": self.clearance_m},
-            "vehicle": dataclasses.asdict(self.vehicle),
+            "vehicle": self.vehicle.to_dict(),
         }
         if self.dem is not None:
             d["world"] = {"cell_m": list(self.world.cell_m), "top_m": self.world.size_m[2]}

@@ -330,9 +330,14 @@ def _fit(nodes, parametrization, bc_type, spacing_m, scenario, max_samples: int 
     chk = None
     if scenario is not None:
         # the curve strays at most chord_error from the sampled polyline, so the
-        # polyline is certified with that much more clearance
+        # polyline is certified with that much more clearance, and under a ceiling lowered by
+        # what that can add to the height above ground (err sqrt(1 + G^2), G the slope bound)
         err = float(chord_error(spline, s).max()) if len(s) > 1 else 0.0
-        model = scenario_model(scenario, clearance_m=scenario.clearance_m + err)
+        ceiling = scenario.vehicle.max_agl_m
+        if ceiling is not None:
+            g = float(scenario.terrain.slope_bound())
+            ceiling = max(ceiling - err * float(np.sqrt(1.0 + g * g)), 0.0)
+        model = scenario_model(scenario, clearance_m=scenario.clearance_m + err, max_agl_m=ceiling)
         chk = check_path(scenario, pts, model=model, max_samples=max_samples)
     return SplineResult(samples_m=pts, params=s, knots=knots, nodes_m=nodes, spline=spline,
                         curvature_per_m=kappa, max_curvature_per_m=float(kappa.max()) if kappa.size else 0.0,
@@ -352,6 +357,8 @@ def _refine_nodes(nodes: np.ndarray, res: SplineResult, scenario) -> np.ndarray:
     if near.size:
         too_close[near] = scenario.terrain.clearance(pts[near], cap_m=2 * scenario.clearance_m + 1.0) < limit
     outside = ((pts < 0.0) | (pts > scenario.size)).any(axis=1)
+    if scenario.vehicle.max_agl_m is not None:
+        outside |= scenario.terrain.vertical_gap(pts) > scenario.vehicle.max_agl_m
     bad = np.flatnonzero(too_close | outside)
     if bad.size == 0 and res.check.first_bad_segment is not None:
         bad = np.array([res.check.first_bad_segment])

@@ -67,6 +67,7 @@ class World:
         self.size_m = np.array(scenario.world.size_m, dtype=float)
         self.cell_m = np.array(scenario.world.cell_m, dtype=float)
         self.clearance_m = float(scenario.clearance_m)
+        self.max_agl_m = scenario.vehicle.max_agl_m
         self.max_nodes = int(max_nodes)
         self.key = world_key(scenario)
         self.shape = grid_shape(self.size_m, self.cell_m)
@@ -114,7 +115,8 @@ class World:
         with self._lock:
             if self._model is None:
                 self._model = self._timed("model", lambda: ClearanceModel(self.terrain, self.size_m,
-                                                                          self.clearance_m))
+                                                                          self.clearance_m,
+                                                                          max_agl_m=self.max_agl_m))
             return self._model
 
     @property
@@ -177,7 +179,7 @@ class World:
         if changes:
             sc = sc.replace(**changes)
         if world_key(sc) != self.key:
-            raise ValueError("the scenario's terrain, world box, cells or clearance differ from this world's")
+            raise ValueError("the scenario's terrain, world box, cells, clearance or ceiling differ from this world's")
         return Problem(self, sc)
 
     def plan(self, planner: str, start_m=None, goal_m=None, seed: int | None = 0, **options):
@@ -212,9 +214,12 @@ def _point(p, name: str) -> tuple[float, float, float]:
 
 
 def world_key(scenario: Scenario) -> tuple:
-    """What a world depends on: the terrain's identity, the world box, the cells and the clearance."""
+    """What a world depends on: the terrain's identity, the world box, the cells, the clearance
+    and the ceiling above ground."""
+    ceiling = scenario.vehicle.max_agl_m
     return (scenario.terrain.key, tuple(float(v) for v in scenario.world.size_m),
-            tuple(float(v) for v in scenario.world.cell_m), float(scenario.clearance_m))
+            tuple(float(v) for v in scenario.world.cell_m), float(scenario.clearance_m),
+            None if ceiling is None else float(ceiling))
 
 
 _WORLDS: "OrderedDict[tuple, World]" = OrderedDict()

@@ -344,12 +344,13 @@ def finite_or_none(x: Any) -> float | None:
 
 # -- the independent check -------------------------------------------------------------
 
-def vertical_gap_check(scenario, path, spacing_m: float = 2.0) -> tuple[bool, float]:
+def vertical_gap_check(scenario, path, spacing_m: float = 2.0) -> tuple[bool, float, float]:
     """Dense necessary condition: every point, sampled every ``spacing_m``, is at
     least ``clearance_m`` above the analytic terrain (the vertical gap bounds
-    the Euclidean distance from above, so a failure here is a certain collision).
+    the Euclidean distance from above, so a failure here is a certain collision)
+    and, with a ceiling, at most ``vehicle.max_agl_m`` above it.
 
-    Returns (ok, min vertical gap in m).
+    Returns (ok, min vertical gap in m, max vertical gap in m).
     """
     from acoplan.metrics import resample_polyline
 
@@ -357,7 +358,10 @@ def vertical_gap_check(scenario, path, spacing_m: float = 2.0) -> tuple[bool, fl
     dense = resample_polyline(p, spacing_m) if len(p) > 1 else p
     gap = dense[:, 2] - scenario.terrain.height(dense[:, 0], dense[:, 1])
     gmin = float(np.min(gap))
-    return bool(gmin >= scenario.clearance_m - 1e-6), gmin
+    gmax = float(np.max(gap))
+    ceiling = scenario.vehicle.max_agl_m
+    ok = gmin >= scenario.clearance_m - 1e-6 and (ceiling is None or gmax <= ceiling + 1e-6)
+    return bool(ok), gmin, gmax
 
 
 def independent_check(scenario, path) -> dict:
@@ -372,13 +376,15 @@ def independent_check(scenario, path) -> dict:
     p = np.asarray(path, dtype=float).reshape(-1, 3)
     if len(p) == 0 or not np.isfinite(p).all():
         return {"collision_free": False, "certified_free": False, "gap_ok": False, "inside_world": False,
-                "min_clearance_m": None, "min_vertical_gap_m": None, "check_message": "no path"}
+                "min_clearance_m": None, "min_vertical_gap_m": None, "max_vertical_gap_m": None,
+                "check_message": "no path"}
     chk = check_path(scenario, p)
-    gap_ok, gmin = vertical_gap_check(scenario, p)
+    gap_ok, gmin, gmax = vertical_gap_check(scenario, p)
     msg = chk.message
     if chk.collision_free and not gap_ok:
         msg = (f"certified check passed but the dense vertical-gap check FAILED "
-               f"(min vertical gap {gmin:.2f} m < clearance {scenario.clearance_m} m)")
+               f"(vertical gap {gmin:.2f}..{gmax:.2f} m, clearance {scenario.clearance_m} m, ceiling "
+               f"{scenario.vehicle.max_agl_m} m)")
     return {
         "collision_free": bool(chk.collision_free and gap_ok),
         "certified_free": bool(chk.collision_free),
@@ -386,6 +392,7 @@ def independent_check(scenario, path) -> dict:
         "inside_world": bool(chk.inside_world),
         "min_clearance_m": finite_or_none(chk.min_clearance_m),
         "min_vertical_gap_m": gmin,
+        "max_vertical_gap_m": gmax,
         "check_message": msg,
     }
 

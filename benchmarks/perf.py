@@ -609,6 +609,63 @@ def worker_scale_cell(name: str, cell: float, aco_repeats: int = 2, astar_repeat
     return out
 
 
+def worker_raster(name: str = "jacksboro") -> dict:
+    """A raster world in a fresh process: load, world build per stage (time, peak memory), A*,
+    aco-proposed, spline and refine; and the surface against scipy's spline at the posts and
+    between them."""
+    import acoplan
+    from acoplan.smoothing import spline_path
+    from scipy.interpolate import RectBivariateSpline
+
+    import trajopt
+
+    _warm_kernels()
+    m = Meter()
+    out = dict(scenario=name, mem_method="VmHWM reset" if m.can_reset else "ru_maxrss delta")
+    sc, *t = m.stage(lambda: acoplan.Scenario.load(name))
+    out["load"] = dict(zip(("s", "cpu_s", "peak_mb", "retained_mb"), t))
+    world = acoplan.World(sc)
+    out.update(nodes=int(world.n_nodes), shape=[int(v) for v in world.shape], cell_m=list(sc.world.cell_m),
+               max_agl_m=sc.vehicle.max_agl_m)
+    for stage in ("model", "grid"):
+        _, *t = m.stage(lambda: getattr(world, stage))
+        out[stage] = dict(zip(("s", "cpu_s", "peak_mb", "retained_mb"), t))
+    out["free_nodes"] = int(world.grid.free.sum())
+    for planner in ("astar", "astar-layered", "aco-proposed"):
+        # the first query builds the graph it needs (its time is the build), the second is the plan
+        _, *t = m.stage(lambda: acoplan.plan(world.problem(), planner, seed=0))
+        first = dict(zip(("s", "cpu_s", "peak_mb", "retained_mb"), t))
+        w = time.perf_counter()
+        res = acoplan.plan(world.problem(), planner, seed=1)
+        out[planner] = dict(first_s=first["s"], first_peak_mb=first["peak_mb"], s=time.perf_counter() - w,
+                            status=str(res.status), length_m=float(res.length_m))
+    seed = acoplan.plan(world.problem(), "astar").path
+    w = time.perf_counter()
+    spl = spline_path(sc, seed)
+    out["spline"] = dict(s=time.perf_counter() - w, collision_free=bool(spl.collision_free))
+    w = time.perf_counter()
+    traj = trajopt.refine(sc, seed)
+    out["refine"] = dict(s=time.perf_counter() - w, feasible=bool(traj.feasible), length_m=traj.metrics.length_m,
+                         status=str(traj.status))
+    # the surface: our bicubic against scipy's RectBivariateSpline(kx=3, ky=3, s=0) on the same posts
+    ter = sc.terrain
+    ref = RectBivariateSpline(ter.posts_x, ter.posts_y, np.asarray(ter.posts_z, dtype=float), kx=3, ky=3, s=0)
+    px, py = np.meshgrid(ter.posts_x, ter.posts_y, indexing="ij")
+    at_posts = np.abs(ter.height(px.ravel(), py.ravel()) - ref.ev(px.ravel(), py.ravel()))
+    rng = np.random.default_rng(0)
+    qx = rng.uniform(ter.posts_x[0], ter.posts_x[-1], 200_000)
+    qy = rng.uniform(ter.posts_y[0], ter.posts_y[-1], 200_000)
+    between = np.abs(ter.height(qx, qy) - ref.ev(qx, qy))
+    if getattr(ter, "sea_surface", False):  # the reference's sea surface (no sea in a land DEM)
+        between = np.abs(ter.height(qx, qy) - np.maximum(ref.ev(qx, qy), 0.0))
+    out["surface"] = dict(posts=int(at_posts.size), max_at_posts_m=float(at_posts.max()),
+                          points=int(qx.size), max_between_m=float(between.max()))
+    import resource
+
+    out["ru_maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
+
+
 def worker_scale_ants(name: str, cell: float, ants: int, iterations: int, repeats: int = 2) -> dict:
     from acoplan import aco
     from acoplan.grid import build_grid, layered_graph
@@ -944,6 +1001,26 @@ def render(data: dict) -> str:
                         f"{r['replan']['astar']['median_s'] * 1e3:.1f}",
                         f"{r['replan']['astar-layered']['median_s'] * 1e3:.1f}",
                         f"{r['replan']['aco-proposed']['median_s']:.3f}"] for r in data["replan"]]), ""]
+    if data.get("raster"):
+        r = data["raster"]
+        sf = r["surface"]
+        out += [f"## A raster world: {r['scenario']}", "",
+                f"A fresh process: load the DEM scenario, build its world ({r['shape'][0]} x {r['shape'][1]} x "
+                f"{r['shape'][2]} = {r['nodes']:,} nodes at {r['cell_m']} m, {r['free_nodes']:,} free under the "
+                f"ceiling of {r['max_agl_m']} m above ground), first query per planner (it builds the graph it "
+                f"needs) and a second one; peak memory per stage ({r['mem_method']}).", "",
+                table(["stage", "s", "CPU s", "peak MB"],
+                      [[k, f"{r[k]['s']:.3f}", f"{r[k]['cpu_s']:.3f}", f"{r[k]['peak_mb']:.0f}"]
+                       for k in ("load", "model", "grid")]
+                      + [[f"first {p} (graph build + plan)", f"{r[p]['first_s']:.3f}", "-",
+                          f"{r[p]['first_peak_mb']:.0f}"] for p in ("astar", "astar-layered", "aco-proposed")]
+                      + [[f"{p} again", f"{r[p]['s']:.3f}", "-", "-"] for p in ("astar", "astar-layered",
+                                                                                  "aco-proposed")]
+                      + [["spline (A* seed)", f"{r['spline']['s']:.3f}", "-", "-"],
+                         [f"refine (A* seed; {r['refine']['status']})", f"{r['refine']['s']:.3f}", "-", "-"]]),
+                "", f"Surface: max |ours - RectBivariateSpline(kx=3, ky=3, s=0)| = {sf['max_at_posts_m']:.3g} m at "
+                f"the {sf['posts']:,} posts and {sf['max_between_m']:.3g} m at {sf['points']:,} random points "
+                f"between them; process peak {r['ru_maxrss_mb']:.0f} MB.", ""]
     if data.get("astar"):
         out += ["## A* vs MCP_Geometric vs heapq A* (the same graph: edges between free nodes)", "",
                 "Our `astar_nodes` (octile heuristic, tie-break to larger g) and a plain-Python heapq A* search the "
@@ -1126,7 +1203,7 @@ def run(quick: bool = False, out: Path | None = None, log=print, sections=None) 
 
     t_start = time.perf_counter()
     # the main job (2 minutes and more) runs in full mode, or when named
-    sections = set(sections or ("astar", "aco", "refine", "pipeline", "replan", "scaling", "warmup")
+    sections = set(sections or ("astar", "aco", "refine", "pipeline", "replan", "scaling", "warmup", "raster")
                    + (() if quick else ("mainjob",)))
     data = {"meta": dict(when=time.strftime("%Y-%m-%d %H:%M:%S"), machine=platform.processor() or platform.machine(),
                          python=platform.python_version(), numba=numba.__version__, cpus=os.cpu_count(),
@@ -1172,6 +1249,9 @@ def run(quick: bool = False, out: Path | None = None, log=print, sections=None) 
                                       ants_iterations=20, log=log)
         else:
             data["scaling"] = scaling("complex", log=log)
+    if "raster" in sections:
+        log("a raster world: jacksboro (subprocess) ...")
+        data["raster"] = _run_worker(["raster", "jacksboro"])
     if "warmup" in sections:
         log("compile / warm-up (subprocesses) ...")
         data["warmup"] = warmup(log=log, cold=not quick)
@@ -1195,7 +1275,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="a small subset in under a minute (smoke test)")
     p.add_argument("--out", type=Path, default=Path("results/perf"), help="output folder [results/perf]")
     p.add_argument("--sections", nargs="*", default=None,
-                   help="subset of: astar aco refine pipeline replan scaling warmup mainjob (default all)")
+                   help="subset of: astar aco refine pipeline replan scaling warmup raster mainjob (default all)")
     p.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.worker:
@@ -1206,6 +1286,8 @@ def main(argv=None) -> int:
             res = worker_scale_ants(rest[0], float(rest[1]), int(rest[2]), int(rest[3]))
         elif kind == "warmup":
             res = worker_warmup()
+        elif kind == "raster":
+            res = worker_raster(*rest)
         elif kind == "refine":
             _warm_kernels()
             res = dict(rows=refine_bench(load(rest[0]), repeats=int(rest[2]), backends=(rest[1],)))

@@ -52,6 +52,7 @@ class StageRecord:
     claimed_free: bool | None = None
     min_clearance_m: float | None = None
     min_vertical_gap_m: float | None = None
+    max_vertical_gap_m: float | None = None  # the largest height above ground (dense samples)
     check_message: str = ""
     # geometry
     smoothness: float | None = None
@@ -182,7 +183,8 @@ def refine_stage(sc, seed_path, limits=None, options=None, **refine_kw):
                                    v_end=refine_kw.get("end_velocity_mps"))
     kinds = {s for s, _ in chk.failures}
     rec.within_limits = not (kinds & {"infeasible_speed", "infeasible_acceleration", "infeasible_curvature",
-                                      "infeasible_world", "solver_failed"})
+                                      "infeasible_world", "infeasible_ceiling", "infeasible_climb",
+                                      "infeasible_sink", "solver_failed"})
     cm = chk.metrics
     rec.max_curvature_per_m = finite_or_none(cm.max_curvature_per_m)
     rec.curvature_source = "trajectory samples (Menger), as trajopt's check"

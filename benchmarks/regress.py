@@ -3,7 +3,7 @@
 Runs a reduced but representative configuration of the whole pipeline on each
 scenario and compares its path-quality metrics with a stored baseline::
 
-    python -m benchmarks.regress                       # simple complex vs data/baselines/
+    python -m benchmarks.regress                       # simple complex jacksboro vs data/baselines/
     python -m benchmarks.regress --update              # rewrite the baselines (prints what changed)
     python -m benchmarks.regress my.toml --baseline-dir my/baselines [--update]
     python -m benchmarks.regress --strict              # also gate every single run (same machine)
@@ -168,7 +168,7 @@ __all__ = [
 ]
 
 FORMAT = "acoplan-regress/1"
-DEFAULT_SCENARIOS = ("simple", "complex")
+DEFAULT_SCENARIOS = ("simple", "complex", "jacksboro")
 #: relative difference treated as float noise (neither better nor worse)
 NOISE_REL = 1e-9
 
@@ -840,9 +840,13 @@ def _notes(baseline: dict, current: dict) -> list[str]:
     if bs.get("sha256") and cs.get("sha256") and bs["sha256"] != cs["sha256"]:
         notes.append("scenario file text changed (comments/description only: the content hash is unchanged)")
     ba, ca = baseline.get("aco_configs", {}), current.get("aco_configs", {})
+
+    def plain(v):  # the baseline went through JSON: tuples came back as lists
+        return [plain(x) for x in v] if isinstance(v, (list, tuple)) else v
+
     for p in sorted(set(ba) & set(ca)):
         diff = [f"{k} {ba[p].get(k)!r} -> {ca[p].get(k)!r}" for k in sorted(set(ba[p]) | set(ca[p]))
-                if ba[p].get(k) != ca[p].get(k)]
+                if plain(ba[p].get(k)) != plain(ca[p].get(k))]
         if diff:
             notes.append(f"{p}: ACO config differs from the baseline's: {', '.join(diff)}")
     if baseline.get("tolerances", {}).get("metrics") not in (None, tolerances_doc()["metrics"]):

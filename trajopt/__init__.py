@@ -33,6 +33,7 @@ from .limits import Limits, RefineOptions
 from .refine import refine, straight_line_seed
 from .result import OptimizerOutcome, Trajectory, TrajectoryMetrics, TrajectoryStatus
 from .timing import time_parametrize
+from .view import scene_html, write_scene_html
 
 __all__ = [
     "refine",
@@ -46,4 +47,6 @@ __all__ = [
     "check_trajectory",
     "straight_line_seed",
     "time_parametrize",
+    "scene_html",
+    "write_scene_html",
 ]

@@ -18,7 +18,11 @@ when given, ``velocities_mps``) alone:
   velocity (``v_start`` / ``v_end``, rest by default) to the first (last)
   segment velocity over half that segment's duration, <= (1 + tol) a_max;
 * endpoints equal to the scenario's start and goal (to 1e-9 m), times
-  strictly increasing, sample spacing <= max_spacing_m.
+  strictly increasing, sample spacing <= max_spacing_m;
+* ceiling (``Limits.max_agl_m``): the sample polyline certified under it by
+  check_path (bisection on z - h, see :mod:`acoplan.collision`);
+* climb and sink (``Limits.max_climb_mps`` / ``max_sink_mps``): the vertical
+  speed dz / dt of every segment <= (1 + tol) times the rate.
 
 With ``velocities_mps`` (as :func:`trajopt.refine` always passes) the flown
 curve itself is certified too: the C1 cubic Hermite in time through the
@@ -44,6 +48,12 @@ chord c = p_k+1 - p_k, unit u), all bounds rigorous:
   (``acoplan.collision.scenario_model``; delta = max delta_k rounded up to a
   1-2-5 step, so the models are cached);
 * world box: the exact per-axis range of every piece;
+* ceiling: a point of the curve within delta of the polyline has a height
+  above ground at most delta sqrt(1 + G^2) above the polyline's there (G the
+  terrain's slope bound), so the polyline is certified under the ceiling
+  lowered by that (rounded up to a 1-2-5 step);
+* climb and sink: the vertical velocity of each piece is a quadratic in t,
+  whose range is exact (ends and vertex);
 * boundary state: velocities_mps[0] and [-1] equal v_start and v_end.
 """
 
@@ -236,6 +246,35 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, failures, wo
         failures.append(("infeasible_acceleration", f"acceleration of the flown curve: {info['max_accel_mps2']:.3f} "
                                                     f"m/s^2 > {lim.a_max_mps2} m/s^2 between {_fmt(p[k])} and "
                                                     f"{_fmt(p[k + 1])}, t = {t[k]:.1f} s"))
+    # the ceiling above ground: the polyline under a ceiling lowered by what the curve can add
+    if lim.max_agl_m is not None and pc.under_ceiling:
+        g = float(scenario.terrain.slope_bound())
+        extra = _step_up(max_dev * math.sqrt(1.0 + g * g))
+        info["ceiling_margin_m"] = extra
+        low = lim.max_agl_m - extra
+        ok = low >= 0.0
+        if ok:
+            model = scenario_model(_with_ceiling(sc_lim, low))
+            ok = bool(model.segments_under_ceiling(p[:-1], p[1:]).all())
+        if not ok:
+            failures.append(("infeasible_ceiling", f"ceiling of the flown curve: not certified {extra:g} m under "
+                                                   f"{lim.max_agl_m:g} m above ground (the curve is within "
+                                                   f"{max_dev:.3g} m of the sample polyline)"))
+    # vertical speed of the curve: r_z' = 3 c0 x^2 + 2 c1 x + c2 on [0, h], ranged exactly
+    cz = cb["coefficients"][:, :, 2]
+    h = np.diff(t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xv = np.where(cz[0] != 0.0, -cz[1] / (3.0 * cz[0]), 0.0)
+    xv = np.clip(np.nan_to_num(xv), 0.0, h)
+    vz = np.stack([cz[2], (3.0 * cz[0] * h + 2.0 * cz[1]) * h + cz[2], (3.0 * cz[0] * xv + 2.0 * cz[1]) * xv + cz[2]])
+    info["max_climb_mps"] = float(vz.max(initial=0.0))
+    info["max_sink_mps"] = float(-vz.min(initial=0.0))
+    for key, rate, value, word in (("max_climb_mps", lim.max_climb_mps, vz.max(axis=0), "climb"),
+                                   ("max_sink_mps", lim.max_sink_mps, -vz.min(axis=0), "sink")):
+        if rate is not None and value.size and value.max() > rate * (1.0 + tol):
+            k = int(np.argmax(value))
+            failures.append((f"infeasible_{word}", f"{word} rate of the flown curve: {value[k]:.2f} m/s > {rate:g} "
+                                                   f"m/s between {_fmt(p[k])} and {_fmt(p[k + 1])}, t = {t[k]:.1f} s"))
     # world box
     size = scenario.size
     out = np.maximum(-cb["lo"], cb["hi"] - size).max(axis=1)
@@ -250,6 +289,13 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, failures, wo
             failures.append(("solver_failed", f"{name} velocity: the curve has {_fmt(got)} m/s, not the "
                                               f"required {_fmt(want)} m/s"))
     return info
+
+
+def _with_ceiling(scenario, max_agl_m):
+    """The scenario with another ceiling (no re-validation: the check only needs its model)."""
+    if scenario.vehicle.max_agl_m == max_agl_m:
+        return scenario
+    return dataclasses.replace(scenario, vehicle=dataclasses.replace(scenario.vehicle, max_agl_m=max_agl_m))
 
 
 def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = None, tol: float = 0.01,
@@ -284,11 +330,14 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
     sc_lim = scenario
     if abs(lim.clearance_m - scenario.clearance_m) > 1e-12:
         sc_lim = dataclasses.replace(scenario, clearance_m=lim.clearance_m)  # no re-validation
+    sc_lim = _with_ceiling(sc_lim, lim.max_agl_m)
     pc = check_path(sc_lim, p, spacing_m=_CHECK_SPACING_M)
     seg_len = np.linalg.norm(np.diff(p, axis=0), axis=1)
     length = float(seg_len.sum())
-    # clearance
-    if not pc.collision_free and pc.inside_world:
+    # clearance and ceiling (check_path's verdict covers both; its message says which)
+    if not pc.collision_free and pc.inside_world and not pc.under_ceiling:
+        failures.append(("infeasible_ceiling", "ceiling: " + pc.message))
+    elif not pc.collision_free and pc.inside_world:
         failures.append(("infeasible_clearance", "clearance: " + pc.message))
     elif pc.min_clearance_m < lim.clearance_m:
         failures.append(("infeasible_clearance",
@@ -300,7 +349,7 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
     curve_failures: list = []
     if vel is not None and not np.any(dt <= 0):
         curve_info = _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curve_failures, worst)
-    failures += [f for f in curve_failures if f[0] == "infeasible_clearance"]
+    failures += [f for f in curve_failures if f[0] in ("infeasible_clearance", "infeasible_ceiling")]
     # curvature
     kap = discrete_curvature(p)
     kmax = float(kap.max()) if kap.size else 0.0
@@ -332,6 +381,13 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
             failures.append(("infeasible_acceleration", f"acceleration: {amax:.3f} m/s^2 > {lim.a_max_mps2} m/s^2 "
                                                         f"at {_fmt(p[k])}, t = {t[k]:.1f} s"))
         failures += [f for f in curve_failures if f[0] == "infeasible_acceleration"]
+        dzdt = np.diff(p[:, 2]) / dt
+        for rate, value, word in ((lim.max_climb_mps, dzdt, "climb"), (lim.max_sink_mps, -dzdt, "sink")):
+            if rate is not None and value.max() > rate * (1.0 + tol):
+                k = int(np.argmax(value))
+                failures.append((f"infeasible_{word}", f"{word} rate: {value[k]:.2f} m/s > {rate:g} m/s at "
+                                                       f"{_fmt(0.5 * (p[k] + p[k + 1]))}, t = {t[k]:.1f} s"))
+        failures += [f for f in curve_failures if f[0] in ("infeasible_climb", "infeasible_sink")]
     if not pc.inside_world:
         size = scenario.size
         out = np.maximum(-p, p - size).max(axis=1)

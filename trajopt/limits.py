@@ -43,6 +43,9 @@ def _check_number(owner: str, name: str, v, lo: float, hi: float, *, integer: bo
     return v
 
 
+_OPTIONAL_LIMITS = ("max_agl_m", "max_climb_mps", "max_sink_mps")
+
+
 @dataclass(frozen=True)
 class Limits:
     """What the refined trajectory must respect (metres, seconds).
@@ -54,31 +57,43 @@ class Limits:
         together; gravity is not included: the model is kinematic).
     min_turn_radius_m : curvature bound kappa <= 1 / min_turn_radius_m.
     clearance_m : Euclidean distance to the terrain surface, everywhere.
+    max_agl_m : ceiling above ground, z - h(x, y) <= max_agl_m everywhere (None: none).
+    max_climb_mps, max_sink_mps : bounds of the vertical speed up and down (None: none).
 
     Every field is a finite real number (Python or numpy; ``True`` is not a
     number here), stored as a float: the first three positive, the
-    clearance non-negative. Anything else raises ValueError naming the field.
+    clearance non-negative, the altitude limits positive or None. Anything
+    else raises ValueError naming the field.
     """
 
     v_max_mps: float
     a_max_mps2: float
     min_turn_radius_m: float
     clearance_m: float
+    max_agl_m: float | None = None
+    max_climb_mps: float | None = None
+    max_sink_mps: float | None = None
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
+            if v is None and f.name in _OPTIONAL_LIMITS:
+                continue
             if not _is_real(v) or not math.isfinite(float(v)) or float(v) < 0:
                 raise ValueError(f"Limits.{f.name} must be a finite non-negative number, got {v!r}")
             if f.name != "clearance_m" and float(v) <= 0:
                 raise ValueError(f"Limits.{f.name} must be positive, got {v!r}")
             object.__setattr__(self, f.name, float(v))
+        if self.max_agl_m is not None and self.max_agl_m < self.clearance_m:
+            raise ValueError(f"Limits.max_agl_m ({self.max_agl_m:g} m) is below Limits.clearance_m "
+                             f"({self.clearance_m:g} m): no point is both clear and under the ceiling")
 
     @classmethod
     def from_scenario(cls, scenario) -> "Limits":
         v = scenario.vehicle
         return cls(v_max_mps=float(v.v_max_mps), a_max_mps2=float(v.a_max_mps2),
-                   min_turn_radius_m=float(v.min_turn_radius_m), clearance_m=float(scenario.clearance_m))
+                   min_turn_radius_m=float(v.min_turn_radius_m), clearance_m=float(scenario.clearance_m),
+                   max_agl_m=v.max_agl_m, max_climb_mps=v.max_climb_mps, max_sink_mps=v.max_sink_mps)
 
     def replace(self, **changes) -> "Limits":
         return replace(self, **changes)

@@ -151,7 +151,8 @@ def _finish(scenario, limits: Limits, opt: RefineOptions, out: OptimizerOutcome,
         try:
             t, _v, vel, acc = time_parametrize(samples, out.curvature_per_m, v_max=limits.v_max_mps,
                                                a_max=limits.a_max_mps2, safety=opt.timing_safety,
-                                               v_start=vs, v_end=ve, info=tinfo)
+                                               v_start=vs, v_end=ve, info=tinfo, max_climb=limits.max_climb_mps,
+                                               max_sink=limits.max_sink_mps)
         except ValueError as exc:
             return _empty(scenario, TrajectoryStatus.SOLVER_FAILED, f"time parametrisation failed: {exc}",
                           out.backend, t0, out.waypoints_m, info, out.iterations)

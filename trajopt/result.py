@@ -26,6 +26,9 @@ class TrajectoryStatus(str, enum.Enum):
     ``infeasible_acceleration`` acceleration above ``a_max_mps2`` (also: a boundary
                                 speed the path is too short to reach or shed)
     ``infeasible_world``        the trajectory leaves the world box
+    ``infeasible_ceiling``      higher above the ground than ``max_agl_m``
+    ``infeasible_climb``        climbs faster than ``max_climb_mps``
+    ``infeasible_sink``         descends faster than ``max_sink_mps``
     ``solver_failed``           an optimiser, the time parametrisation or an
                                 internal consistency check failed
     ``max_iterations``          the optimiser stopped at its iteration limit and the
@@ -44,6 +47,9 @@ class TrajectoryStatus(str, enum.Enum):
     INFEASIBLE_SPEED = "infeasible_speed"
     INFEASIBLE_ACCELERATION = "infeasible_acceleration"
     INFEASIBLE_WORLD = "infeasible_world"
+    INFEASIBLE_CEILING = "infeasible_ceiling"
+    INFEASIBLE_CLIMB = "infeasible_climb"
+    INFEASIBLE_SINK = "infeasible_sink"
     SOLVER_FAILED = "solver_failed"
     MAX_ITERATIONS = "max_iterations"
     INVALID_SEED = "invalid_seed"

@@ -272,9 +272,13 @@ class _Problem:
         self.mc = self.cpts.m
         self.mk = self.kpts.m
         self.nv = 3 * nf
-        self.nx = self.nv + self.mc + self.mk
+        # with a ceiling, the clearance points carry a second row each (z - h <= ceiling), with slacks
+        self.ceiling = limits.max_agl_m is not None
+        self.ma = self.mc if self.ceiling else 0
+        self.nx = self.nv + self.mc + self.mk + self.ma
         self.sc0 = self.nv
         self.sk0 = self.nv + self.mc
+        self.sa0 = self.nv + self.mc + self.mk
         # required clearance per point (km): margin tapered near the endpoints
         L0 = float(np.linalg.norm(np.diff(C0_m, axis=0), axis=1).sum()) / (n - 1)
         u = (self.cpts.seg + self.cpts.t) * L0
@@ -284,6 +288,13 @@ class _Problem:
         margin = opt.margin_m + self.dist.chord_error_m
         room = np.minimum(max(d_s - c, 0.0) + 0.5 * u, max(d_g - c, 0.0) + 0.5 * ((n - 1) * L0 - u))
         self.req = (c + np.minimum(margin, room)) / 1000.0
+        if self.ceiling:
+            # the ceiling asks the same margin below it, tapered at the ends like the clearance's
+            agl_s = float(scenario.terrain.vertical_gap(scenario.start)[0])
+            agl_g = float(scenario.terrain.vertical_gap(scenario.goal)[0])
+            A = limits.max_agl_m
+            room_a = np.minimum(max(A - agl_s, 0.0) + 0.5 * u, max(A - agl_g, 0.0) + 0.5 * ((n - 1) * L0 - u))
+            self.ceil_req = (A - np.minimum(opt.margin_m, room_a)) / 1000.0
         self.qp_buffer = opt.qp_buffer_m / 1000.0
         self.C_fixed = np.zeros((n, 3))
         self.C_fixed[0] = self.start
@@ -323,11 +334,19 @@ class _Problem:
         viol_c = np.maximum(self.req - d, 0.0)
         viol_k = np.maximum(ann - rho, 0.0)
         out = np.maximum(np.maximum(-q, q - self.size).max(axis=1), 0.0)
-        return dict(C=C, q=q, d=d, nrm=nrm, r1=r1, r2=r2, tau=tau, an=an, ann=ann, sp1=sp1, rho=rho,
-                    viol_c=viol_c, viol_k=viol_k, out=out, J=self.cost(C))
+        lin = dict(C=C, q=q, d=d, nrm=nrm, r1=r1, r2=r2, tau=tau, an=an, ann=ann, sp1=sp1, rho=rho,
+                   viol_c=viol_c, viol_k=viol_k, out=out, J=self.cost(C), viol_a=np.zeros(0))
+        if self.ceiling:
+            xs, ys = q[:, 0] * 1000.0, q[:, 1] * 1000.0
+            h = self.sc.terrain.height(xs, ys) / 1000.0
+            gx, gy = self.sc.terrain.gradient(xs, ys)
+            lin["agl"] = q[:, 2] - h
+            lin["agl_row"] = np.column_stack([-np.asarray(gx), -np.asarray(gy), np.ones(len(q))])
+            lin["viol_a"] = np.maximum(lin["agl"] - self.ceil_req, 0.0)
+        return lin
 
     def merit(self, lin, mu):
-        return lin["J"] + mu * (lin["viol_c"].sum() + lin["viol_k"].sum() + lin["out"].sum())
+        return lin["J"] + mu * (lin["viol_c"].sum() + lin["viol_k"].sum() + lin["out"].sum() + lin["viol_a"].sum())
 
     def constraint_rows(self, lin):
         """Step-variable rows ``A z`` with bounds for the clearance and (screened) curvature points.
@@ -358,7 +377,7 @@ class _Problem:
         sel = np.flatnonzero(kap * self.R >= self.opt.curvature_screen)
         lb_k = np.zeros(0)
         ub_k = np.zeros(0)
-        slack_free = np.zeros(self.mc + self.mk, dtype=bool)
+        slack_free = np.zeros(self.mc + self.mk + self.ma, dtype=bool)
         slack_free[vio_c] = True
         if sel.size:
             tau = lin["tau"]
@@ -389,10 +408,22 @@ class _Problem:
             lb_k = np.full(8 * ns, -np.inf)
             slack_free[mc + sel[vio_k]] = True
         nrows = mc + 8 * sel.size
+        lb_a = ub_a = np.zeros(0)
+        if self.ceiling:
+            # the height above ground linearised: agl0 + row . dq - s <= ceiling requirement (- the QP buffer)
+            ra, ca, va, _ka = self.cpts.rows(0, lin["agl_row"], allc, self.col_of, self.C_fixed)
+            ub_a = self.ceil_req - self.qp_buffer - lin["agl"]
+            vio_a = np.flatnonzero(ub_a < 0.0)
+            rows += [nrows + ra, nrows + vio_a]
+            cols += [ca, self.sa0 + vio_a]
+            vals += [va, -np.ones(vio_a.size)]
+            lb_a = np.full(mc, -np.inf)
+            slack_free[self.mc + self.mk + vio_a] = True
+            nrows += mc
         A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(nrows, self.nx))
-        lb = np.concatenate([lb_c, lb_k])
-        ub = np.concatenate([np.full(mc, np.inf), ub_k])
+        lb = np.concatenate([lb_c, lb_k, lb_a])
+        ub = np.concatenate([np.full(mc, np.inf), ub_k, ub_a])
         return A, lb, ub, sel, slack_free
 
     def model(self, Av, lb, ub, sel, z, C, mu):
@@ -401,9 +432,13 @@ class _Problem:
         mc = self.mc
         vc = np.maximum(lb[:mc] - self.qp_buffer - Ax[:mc], 0.0)  # the merit's requirement
         vk = 0.0
+        nk = 8 * sel.size
         if sel.size:
-            vk = np.maximum((Ax[mc:] - ub[mc:]).reshape(8, sel.size).max(axis=0), 0.0).sum()
-        return self.cost(C) + mu * (vc.sum() + vk)
+            vk = np.maximum((Ax[mc:mc + nk] - ub[mc:mc + nk]).reshape(8, sel.size).max(axis=0), 0.0).sum()
+        va = 0.0
+        if self.ceiling:
+            va = np.maximum(Ax[mc + nk:] - ub[mc + nk:] - self.qp_buffer, 0.0).sum()
+        return self.cost(C) + mu * (vc.sum() + vk + va)
 
 
 def _solve_qp(prog, x_var, guess, solver_name, opt):
@@ -551,6 +586,7 @@ def scp_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=Non
 
     def clean(l):
         return (l["viol_c"].max(initial=0.0) <= 1e-4  # km: 0.1 m into the internal margin
+                and l["viol_a"].max(initial=0.0) <= 1e-4
                 and (l["viol_k"] / np.maximum(l["rho"], 1e-12)).max(initial=0.0) <= 1e-3
                 and l["out"].max(initial=0.0) <= 1e-6)
 
@@ -653,6 +689,7 @@ def scp_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=Non
                 scp_time_s=time.perf_counter() - t0, solvers=solvers_used, distance=prob.dist.name,
                 chord_error_m=prob.dist.chord_error_m,
                 max_violation_clearance_m=float(lin["viol_c"].max(initial=0.0) * 1000.0),
+                max_violation_ceiling_m=float(lin["viol_a"].max(initial=0.0) * 1000.0),
                 max_violation_curvature_rel=float((lin["viol_k"] / np.maximum(lin["rho"], 1e-12)).max(initial=0.0)))
     if rays:
         info["boundary_rays"] = [dict(node=r.node, direction=r.w.tolist(), lambda_min_m=r.lam_min * 1000.0,

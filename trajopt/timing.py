@@ -15,6 +15,12 @@ curvature ``kappa_k`` per sample, the speed profile ``v_k`` is
    ends, so tangential and normal acceleration together stay within ``a``;
 3. the same pass backwards from rest at the goal (deceleration).
 
+Vertical speed limits (``max_climb`` / ``max_sink``, the vehicle's climb and
+sink rates) enter the limit curve: on a segment of length ds rising by dz the
+vertical speed is dz / ds times the speed, so both its samples get
+``v <= safety * rate * ds / |dz|``; the segment's mean speed, and so its
+vertical speed dz / dt_k, stays within the rate.
+
 Both passes use ``a = safety * a_max`` (``RefineOptions.timing_safety``,
 0.97), which absorbs the difference between this model and the
 finite-difference accelerations the final check measures. By default the
@@ -73,7 +79,8 @@ def _passes(ds, kap, vlim2, a, v02, vK2):
 
 def speed_profile(positions_m, kappa_per_m, v_max: float, a_max: float, safety: float = 0.97,
                   lateral_fraction: float = 0.8, v_start: float = 0.0, v_end: float = 0.0,
-                  info: dict | None = None) -> np.ndarray:
+                  info: dict | None = None, max_climb: float | None = None,
+                  max_sink: float | None = None) -> np.ndarray:
     """Speed at each sample (``v_start`` / ``v_end`` at the ends, default 0). See the module docstring.
 
     ``info`` (a dict, optional) receives ``start_speed_attainable`` and
@@ -90,6 +97,15 @@ def speed_profile(positions_m, kappa_per_m, v_max: float, a_max: float, safety: 
     with np.errstate(divide="ignore"):
         vlat2 = np.where(kn > 0, lateral_fraction * a / np.maximum(kn, 1e-300), np.inf)
     vlim2 = np.minimum(vlat2, v_max * v_max)
+    dz = np.diff(p[:, 2])
+    for rate, rising in ((max_climb, True), (max_sink, False)):
+        if rate is None:
+            continue
+        steep = np.flatnonzero(dz > 0.0) if rising else np.flatnonzero(dz < 0.0)
+        if steep.size:
+            cap2 = (safety * float(rate) * ds[steep] / np.abs(dz[steep])) ** 2
+            np.minimum.at(vlim2, steep, cap2)
+            np.minimum.at(vlim2, steep + 1, cap2)
     v02 = float(v_start) ** 2
     vK2 = float(v_end) ** 2
     v2, reach_start, reach_end = _passes(ds, kn, vlim2, a, v02, vK2)
@@ -100,7 +116,8 @@ def speed_profile(positions_m, kappa_per_m, v_max: float, a_max: float, safety: 
 
 
 def time_parametrize(positions_m, kappa_per_m=None, *, v_max: float, a_max: float, safety: float = 0.97,
-                     v_start=None, v_end=None, info: dict | None = None
+                     v_start=None, v_end=None, info: dict | None = None, max_climb: float | None = None,
+                     max_sink: float | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Times, speeds, velocities and accelerations for samples of a path.
 
@@ -123,7 +140,8 @@ def time_parametrize(positions_m, kappa_per_m=None, *, v_max: float, a_max: floa
     ve = None if v_end is None else np.asarray(v_end, dtype=float).reshape(3)
     v = speed_profile(p, kap, v_max, a_max, safety,
                       v_start=0.0 if vs is None else float(np.linalg.norm(vs)),
-                      v_end=0.0 if ve is None else float(np.linalg.norm(ve)), info=info)
+                      v_end=0.0 if ve is None else float(np.linalg.norm(ve)), info=info,
+                      max_climb=max_climb, max_sink=max_sink)
     ds = np.linalg.norm(np.diff(p, axis=0), axis=1)
     vsum = v[:-1] + v[1:]
     if np.any(vsum <= 0):
