@@ -291,6 +291,22 @@ def _split(n: int, run):
     return np.concatenate(parts)
 
 
+def _window_max(a: np.ndarray, half: int, axis: int) -> np.ndarray:
+    """max of ``a`` over [i - half, i + half] along ``axis``, the window clipped at the ends
+    (scipy.ndimage.maximum_filter1d with mode "nearest", without importing scipy.ndimage,
+    which costs a first call more than this does): a sparse table of power-of-two maxima."""
+    a = np.moveaxis(a, axis, 0)
+    n = a.shape[0]
+    w = 2 * half + 1
+    m = np.concatenate([np.repeat(a[:1], half, axis=0), a, np.repeat(a[-1:], half, axis=0)])
+    span = 1
+    while 2 * span <= w:  # m[i] = max of the padded rows i .. i + span - 1
+        m = np.maximum(m[:-span], m[span:]) if len(m) > span else m
+        span *= 2
+    out = np.maximum(m[:n], m[w - span:w - span + n])
+    return np.ascontiguousarray(np.moveaxis(out, 0, axis))
+
+
 class ClearanceModel:
     """Certified point and segment clearance tests for one terrain and clearance.
 
@@ -335,8 +351,6 @@ class ClearanceModel:
         self._build_slope_raster()
 
     def _build_slope_raster(self) -> None:
-        from scipy.ndimage import maximum_filter  # (0.4 s to import: only when a model is built)
-
         d = self.raster_m
         m = self.margin_m
         xs = np.arange(-m, self.extent[0] + m + d, d)
@@ -346,7 +360,7 @@ class ClearanceModel:
         layers = []
         for r in self._reaches:
             half = int(math.ceil((r + 2 * d) / d))
-            layers.append(maximum_filter(upper, size=2 * half + 1, mode="nearest"))
+            layers.append(_window_max(_window_max(upper, half, 0), half, 1))
         self._gloc = np.ascontiguousarray(np.stack(layers))
         ceiling = np.inf if self.max_agl_m is None else self.max_agl_m
         self._prm = np.array([xs[0], ys[0], d, float(upper.max()) if upper.size else 0.0, self.margin_m,

@@ -72,3 +72,18 @@ def test_fcl_mesh_distance_and_height_test(small):
     assert normal[0, 2] > 0.99
     hits = fm.capsules_collide(pts[[0, 2]], pts[[2, 0]], radius_m=small.clearance_m)
     assert hits.all() == (not check_path(small, pts[[0, 2]]).collision_free)
+
+
+def test_window_max_equals_scipy_maximum_filter():
+    """The slope raster's disc maxima (a sparse table, to avoid importing scipy.ndimage on the
+    first plan) are exactly scipy's maximum_filter with mode "nearest"."""
+    from scipy.ndimage import maximum_filter
+
+    from acoplan.collision import _window_max
+
+    rng = np.random.default_rng(0)
+    for shape in [(1, 1), (5, 7), (40, 33), (120, 90)]:
+        a = rng.normal(size=shape)
+        for half in [0, 1, 2, 3, 7, 10, 37, 200]:
+            want = maximum_filter(a, size=2 * half + 1, mode="nearest")
+            assert np.array_equal(_window_max(_window_max(a, half, 0), half, 1), want), (shape, half)
