@@ -59,6 +59,15 @@ def warm_up(log=print) -> float:
     steps.append(("A* and the colony over a raster", lambda: (plan(dem, "astar"), plan(
         dem, "aco-proposed", seed=0, config=dataclasses.replace(aco.CONFIGS["aco-proposed"], n_ants=4,
                                                                 n_iterations=3)))))
+    # a ceiling above ground adds its own certification kernel
+    low = sc.replace(vehicle=dataclasses.replace(sc.vehicle, max_agl_m=150.0))
+    steps.append(("A* under a ceiling above ground", lambda: plan(low, "astar")))
+    try:
+        import ompl  # noqa: F401  (OMPL's compiled validity checks, when the extra is installed)
+    except ImportError:
+        pass
+    else:
+        steps.append(("OMPL's compiled checks", lambda: plan(sc, "ompl-rrtconnect", seed=0, time_s=0.2)))
     for label, fn in steps:
         t = time.perf_counter()
         fn()
