@@ -23,6 +23,7 @@ from .scenario import Scenario, ScenarioError  # noqa: E402
 from .terrain import PeakTerrain, Terrain, TerrainModel  # noqa: E402
 from .world import Problem, World, world_for  # noqa: E402
 from . import plots  # noqa: E402  (matplotlib is imported on first use)
+from . import export, waypoints  # noqa: E402  (mission files; waypoints an autopilot can fly)
 
 __all__ = [
     "Scenario",

@@ -1,0 +1,285 @@
+"""One command for a mission: plan, spline, refine, check, reduce to waypoints, export every format.
+
+::
+
+    python -m trajopt.mission SCENARIO.toml --out DIR [--planner astar] [--seed 0] [--tolerance-m 10]
+    acoplan-mission jacksboro --out /tmp/m1          # a bundled name works too
+
+Writes into DIR (created if missing):
+
+=====================  ===============================================================
+trajectory.csv/.json   the refined trajectory, one row per sample, and its sidecar
+path.csv/.json         the planner's raw path
+mission.geojson        track and waypoints (RFC 7946)              } need a
+mission.kml            track and waypoints, absolute altitudes      } geographic
+mission.plan           QGroundControl plan                          } frame
+mission.waypoints      QGC WPL 110 (Mission Planner, ArduPilot)     }
+scene.html             the 3D view (:mod:`trajopt.view`)
+altitude.png, clearance.png, speed.png   the profiles (:mod:`acoplan.plots`)
+summary.txt            what the command printed
+=====================  ===============================================================
+
+The mission files (.plan, .waypoints, the waypoints of GeoJSON and KML) are written
+only for a feasible trajectory whose waypoints are certified collision-free
+(:func:`acoplan.waypoints.reduce_waypoints`); otherwise the summary says why.
+
+Exit status: 0 the mission was made and exported; 1 it could not be made (the planner
+found no path, the refined trajectory is infeasible, or no certified waypoints: the
+files that could be written are, and the summary says what failed); 2 bad input (an
+unknown scenario or planner, an unreadable file, an unusable output folder or a file in
+it that cannot be written, a bad option: one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "run_mission", "MissionRun"]
+
+
+class BadInput(Exception):
+    """A problem with the command's input: reported in one line, exit status 2."""
+
+
+def _one_line(exc: BaseException) -> str:
+    problems = getattr(exc, "problems", None)
+    text = "; ".join(problems) if problems else str(exc)
+    return " ".join(text.split())
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m trajopt.mission",
+                                description="Plan, refine and export a UAV mission over a scenario's terrain.")
+    p.add_argument("scenario", help="a scenario file (.toml) or a bundled scenario's name (e.g. jacksboro)")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if missing)")
+    p.add_argument("--planner", default="astar", help="planner name (default astar; see acoplan.planners())")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    p.add_argument("--tolerance-m", type=_positive, default=10.0,
+                   help="largest distance of the waypoint legs from the trajectory (default 10 m)")
+    p.add_argument("--no-view", action="store_true", help="skip scene.html and the profile PNGs")
+    return p
+
+
+class MissionRun:
+    """What :func:`run_mission` made: the stages' results, the files, the summary lines."""
+
+    def __init__(self):
+        self.scenario = None
+        self.plan = None
+        self.spline = None
+        self.trajectory = None
+        self.waypoints = None
+        self.files: dict[str, Path] = {}
+        self.notes: list[str] = []
+        self.ok = False
+        self.why = ""
+        self.times: dict[str, float] = {}
+
+
+def _load(scenario_arg: str):
+    import acoplan
+
+    try:
+        return acoplan.Scenario.load(scenario_arg)
+    except (acoplan.ScenarioError, OSError, ValueError) as exc:
+        raise BadInput(_one_line(exc)) from None
+
+
+def _out_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"--out {path}: cannot create the output folder: {exc.strerror or exc}") from None
+    if not path.is_dir():
+        raise BadInput(f"--out {path}: not a folder")
+    return path
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def run_mission(scenario_arg: str, out: Path, *, planner: str = "astar", seed: int = 0, tolerance_m: float = 10.0,
+                view: bool = True) -> MissionRun:
+    """The whole pipeline; BadInput for bad arguments, otherwise a :class:`MissionRun` (``ok`` or ``why``)."""
+    import acoplan
+    from acoplan import export
+    from acoplan.geo import NoGeoFrame
+    from acoplan.smoothing import spline_path
+    from acoplan.waypoints import reduce_waypoints
+
+    from . import Limits, refine
+
+    run = MissionRun()
+    sc = _load(scenario_arg)
+    run.scenario = sc
+    try:
+        acoplan.planner_info(planner)
+    except ValueError as exc:
+        raise BadInput(_one_line(exc)) from None
+    if not (isinstance(tolerance_m, (int, float)) and math.isfinite(tolerance_m) and tolerance_m > 0):
+        raise BadInput(f"--tolerance-m must be a positive number, got {tolerance_m!r}")
+    out = _out_dir(Path(out))
+    limits = Limits.from_scenario(sc)
+
+    t = time.perf_counter()
+    res = acoplan.plan(sc, planner, seed=seed)
+    run.times["plan"] = time.perf_counter() - t
+    run.plan = res
+    raw = np.asarray(res.path, dtype=float).reshape(-1, 3)
+    if res.status != "success" or len(raw) < 2:
+        run.why = f"the planner {planner} found no path ({res.status}: {res.message})"
+        return run
+    run.files["path.csv"] = export.write_csv(out / "path.csv", sc, raw, limits=limits)
+
+    t = time.perf_counter()
+    # repair: the spline may cut into a ridge the polyline avoided; pulled back to it there
+    sp = spline_path(raw, scenario=sc, repair=True)
+    run.spline = sp
+    traj = refine(sc, sp.samples_m, limits=limits)
+    run.times["refine"] = time.perf_counter() - t
+    run.trajectory = traj
+    if traj.curve is None:
+        run.why = f"the refinement produced no trajectory ({traj.status}: {traj.message})"
+        return run
+    chk = acoplan.check_path(sc, traj.positions_m)
+    feasible = bool(traj.feasible and chk.collision_free)
+    wp = None
+    if feasible:
+        t = time.perf_counter()
+        wp = reduce_waypoints(sc, traj, tolerance_m=tolerance_m)
+        run.times["waypoints"] = time.perf_counter() - t
+        run.waypoints = wp
+    run.files["trajectory.csv"] = export.write_csv(out / "trajectory.csv", sc, traj, limits=limits,
+                                                   waypoints=wp)
+    mission = wp if (wp is not None and wp.certified) else None
+    try:
+        run.files["mission.geojson"] = export.write_geojson(out / "mission.geojson", sc, traj, mission)
+        run.files["mission.kml"] = export.write_kml(out / "mission.kml", sc, traj, mission)
+        if mission is not None:
+            run.files["mission.plan"] = export.write_qgc_plan(out / "mission.plan", sc, mission)
+            run.files["mission.waypoints"] = export.write_qgc_wpl(out / "mission.waypoints", sc, mission)
+    except NoGeoFrame as exc:
+        run.notes.append("geographic formats not written (GeoJSON, KML, .plan, .waypoints): " + _one_line(exc))
+    if view:
+        _views(run, sc, out, planner, raw, traj, limits, mission)
+    if not feasible:
+        run.why = (f"the refined trajectory is not feasible ({traj.status}: {traj.message})" if not traj.feasible
+                   else f"the refined trajectory is not certified collision-free: {chk.message}")
+    elif not wp.certified:
+        run.why = f"no certified waypoints: {wp.message}"
+    else:
+        run.ok = True
+    return run
+
+
+def _views(run, sc, out, planner, raw, traj, limits, mission) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only: no display needed
+    from acoplan import plots
+
+    from .view import write_scene_html
+
+    paths = {planner: raw}
+    if mission is not None:
+        paths["waypoints"] = mission.positions_m
+    run.files["scene.html"] = write_scene_html(out / "scene.html", sc, paths=paths, trajectory=traj)
+    profiles = {planner: raw, "refined": traj.positions_m}
+    if mission is not None:
+        profiles["waypoints"] = mission.positions_m
+    ax = plots.altitude_profile(sc, profiles)
+    _save(ax.figure, out / "altitude.png")
+    run.files["altitude.png"] = out / "altitude.png"
+    ax = plots.clearance_profile(sc, profiles)
+    _save(ax.figure, out / "clearance.png")
+    run.files["clearance.png"] = out / "clearance.png"
+    axs = plots.speed_profile(traj, limits.v_max_mps, limits.a_max_mps2, max_climb_mps=limits.max_climb_mps,
+                              max_sink_mps=limits.max_sink_mps)
+    first = axs[0] if isinstance(axs, (list, tuple)) else axs
+    _save(first.figure, out / "speed.png")
+    run.files["speed.png"] = out / "speed.png"
+
+
+def summary(run: MissionRun) -> list[str]:
+    """The one-screen summary of a run."""
+    sc = run.scenario
+    lines = [f"mission: {sc.name} ({sc.source})"]
+    if run.plan is not None:
+        lines.append(f"  plan      {run.plan.status}: {len(run.plan.path)} points, "
+                     f"{float(run.plan.length_m):.0f} m ({run.times.get('plan', 0):.1f} s)")
+    tr = run.trajectory
+    if tr is not None and tr.curve is not None:
+        m = tr.metrics
+        agl = tr.positions_m[:, 2] - np.asarray(sc.terrain.height(tr.positions_m[:, 0], tr.positions_m[:, 1]))
+        ceiling = getattr(sc.vehicle, "max_agl_m", None)
+        lines.append(f"  trajectory {'feasible' if tr.feasible else 'NOT feasible'} ({tr.status}), "
+                     f"{run.times.get('refine', 0):.1f} s")
+        lines.append(f"    length {m.length_m:.0f} m, duration {m.duration_s:.0f} s, "
+                     f"max speed {m.max_speed_mps:.1f} m/s")
+        lines.append(f"    min clearance {m.min_clearance_m:.1f} m (required {sc.clearance_m:g} m), "
+                     f"max height above ground {agl.max():.0f} m"
+                     + (f" (ceiling {ceiling:g} m)" if ceiling is not None else " (no ceiling)"))
+    wp = run.waypoints
+    if wp is not None:
+        lines.append(f"  waypoints {wp.count}, max deviation {wp.max_deviation_m:.2f} m (tolerance "
+                     f"{wp.tolerance_m:g} m), {'certified' if wp.certified else 'NOT certified'}, "
+                     f"min clearance {wp.check.min_clearance_m:.1f} m")
+        v = sc.vehicle
+        speeds = wp.leg_speeds(v.v_max_mps, getattr(v, "max_climb_mps", None), getattr(v, "max_sink_mps", None))
+        slow = speeds < v.v_max_mps
+        lines.append(f"    legs flown at {v.v_max_mps:g} m/s" + (
+            f"; {int(slow.sum())} slowed (down to {speeds.min():.1f} m/s) to keep the climb/sink limits"
+            if slow.any() else ""))
+    for n in run.notes:
+        lines.append(f"  note: {n}")
+    if run.files:
+        out = Path(next(iter(run.files.values()))).parent
+        lines.append(f"  wrote to {out}: {', '.join(run.files)}")
+    lines.append("  result: " + ("mission ready" if run.ok else f"FAILED: {run.why}"))
+    return lines
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        run = run_mission(args.scenario, args.out, planner=args.planner, seed=args.seed,
+                          tolerance_m=args.tolerance_m, view=not args.no_view)
+    except BadInput as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file in --out that cannot be written (full disk, permissions)
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    lines = summary(run)
+    text = "\n".join(lines)
+    print(text)
+    try:
+        (Path(args.out) / "summary.txt").write_text(text + "\n")
+    except OSError:
+        pass
+    return 0 if run.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
