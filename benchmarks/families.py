@@ -38,6 +38,25 @@ the same on every machine::
     a_max_mps2 = 4.0
     min_turn_radius_m = 200.0
 
+A family over real terrain cuts windows of one DEM at random places (``kind =
+"raster-window"``; the world's x/y extent is the window's, so ``[world]`` has
+``cell_m`` and ``top_m`` as a DEM scenario's, and hills and pits are not drawn)::
+
+    [world]
+    cell_m = [100.0, 100.0, 25.0]
+    top_m = 1400.0                   # the top of the flight volume, m above mean sea level
+    [terrain]
+    kind = "raster-window"
+    dem = "../dem/jacksboro_fault_dem.tif"   # relative to the family file
+    window_m = [5000.0, 5000.0]      # the window's size; its centre is drawn inside the raster
+    resample_m = 80.0                # optional, as in a scenario file (also crs)
+
+In a geographic raster (degrees) the window is ``bounds_lonlat`` of that size at
+its centre's latitude (the loader then reprojects it, so the extent is close
+to, not exactly, ``window_m``); in a projected one it is ``bounds`` in the
+raster's own units, taken as metres. The generated scenario files name the DEM
+by its absolute path.
+
 Determinism: world ``i`` is drawn by ``numpy.random.default_rng(SeedSequence([*hash words, i]))``
 where the hash is :attr:`Family.content_hash`, the SHA-256 of the parsed file
 in canonical JSON (comments and layout do not matter; every value does) and
@@ -87,17 +106,17 @@ MAX_ATTEMPTS = 1000
 #: a hill or pit centre is drawn at most this often to fall outside the keep-clear discs
 _CENTRE_TRIES = 200
 _CORNERS = ("sw-ne", "ne-sw", "se-nw", "nw-se")
-_KINDS = ("peaks",)
+_KINDS = ("peaks", "raster-window")
 
 _TOP = {"family", "world", "terrain", "mission", "vehicle"}
 _SECTIONS = {  # section: (required, optional)
     "family": (("name",), ("description",)),
-    "world": (("size_m", "cell_m"), ()),
+    "world": (("cell_m",), ("size_m", "top_m")),
     "terrain": (("kind",), ("base_m", "count", "height_m", "width_m", "pits", "pit_depth_m", "pit_width_m",
-                            "keep_clear_m")),
+                            "keep_clear_m", "dem", "window_m", "resample_m", "crs")),
     "mission": (("placement", "altitude_m", "clearance_m"),
                 ("corners", "corner_margin_m", "min_distance_m", "edge_margin_m", "attempts")),
-    "vehicle": (("v_max_mps", "a_max_mps2", "min_turn_radius_m"), ()),
+    "vehicle": (("v_max_mps", "a_max_mps2", "min_turn_radius_m"), ("max_agl_m", "max_climb_mps", "max_sink_mps")),
 }
 
 
@@ -222,6 +241,13 @@ class Family:
     clearance_m: float
     attempts: int
     vehicle: dict | None
+    # raster windows (kind "raster-window"): the DEM (absolute path), the window and its options
+    dem: str | None = None
+    window_m: tuple | None = None
+    resample_m: float | None = None
+    crs: str | None = None
+    raster_bounds: tuple | None = None   # (west, south, east, north) in the raster's CRS
+    raster_geographic: bool = False
 
     @property
     def short_hash(self) -> str:
@@ -238,6 +264,13 @@ class Family:
         t = (f"{self.count.describe('')} hills {self.height_m.describe()} high, {self.width_m.describe()} wide")
         if self.pits.hi > 0:
             t += f"; {self.pits.describe('')} pits {self.pit_depth_m.describe()} deep"
+        if self.kind == "raster-window":
+            where = (f"start and goal at opposite corners ({self.corners}, {self.corner_margin_m:g} m in)"
+                     if self.placement == "opposite-corners" else
+                     f"start and goal at least {self.min_distance_m:g} m apart")
+            return (f"{self.window_m[0]:g} x {self.window_m[1]:g} m windows of {Path(self.dem).name} at random "
+                    f"places, up to {self.size_m[2]:g} m; {where}, {self.altitude_m.describe()} above the terrain; "
+                    f"clearance {self.clearance_m:g} m")
         where = (f"start and goal at opposite corners ({self.corners}, {self.corner_margin_m:g} m in)"
                  if self.placement == "opposite-corners" else
                  f"start and goal at least {self.min_distance_m:g} m apart")
@@ -361,9 +394,31 @@ def load_family(path: str | Path) -> Family:
 
     w = tabs["world"]
     size = w.get("size_m")
-    if not (isinstance(size, list) and len(size) == 3):
+    t = tabs["terrain"]
+    raster = t.get("kind") == "raster-window"
+    if raster:
+        if "size_m" in w:
+            r.add("world.size_m", "a raster-window family's x/y extent is its window's: give world.top_m and "
+                                  "terrain.window_m instead")
+        top_m = r.number(w.get("top_m"), "world.top_m", positive=True, hi=1e5) if "top_m" in w else None
+        if "top_m" not in w:
+            r.add("world.top_m", "missing key (the top of the flight volume, m above mean sea level)")
+        win = t.get("window_m")
+        window = None
+        if not (isinstance(win, list) and len(win) == 2):
+            r.add("terrain.window_m", f"expected [x, y] in metres, got {win!r}"[:200])
+        else:
+            window = tuple(r.number(v, f"terrain.window_m[{i}]", positive=True, hi=1e6) for i, v in enumerate(win))
+            window = None if None in window else window
+        size = (window[0], window[1], top_m) if window and top_m else None
+        for k in ("base_m", "count", "height_m", "width_m", "pits", "pit_depth_m", "pit_width_m", "keep_clear_m"):
+            if k in t:
+                r.add(f"terrain.{k}", "only for kind = \"peaks\" (a raster window's relief is the DEM's)")
+    elif not (isinstance(size, list) and len(size) == 3):
         if "size_m" in w:
             r.add("world.size_m", f"expected a list of 3 numbers, got {size!r}"[:200])
+        elif tabs["world"] or "world" in data:
+            r.add("world.size_m", "missing key")
         size = None
     else:
         size = [r.number(v, f"world.size_m[{i}]", positive=True, hi=1e6) for i, v in enumerate(size)]
@@ -380,6 +435,13 @@ def load_family(path: str | Path) -> Family:
         cell_t = None if c is None else (c, c, c)
     else:
         cell_t = None
+    if not raster:
+        for k in ("top_m",):
+            if k in w:
+                r.add(f"world.{k}", "only for kind = \"raster-window\" (a peak family's box is world.size_m)")
+        for k in ("dem", "window_m", "resample_m", "crs"):
+            if k in t:
+                r.add(f"terrain.{k}", "only for kind = \"raster-window\"")
     if size and cell_t:
         nodes = 1
         for s, c in zip(size, cell_t):
@@ -390,11 +452,13 @@ def load_family(path: str | Path) -> Family:
             r.add("world.cell_m", f"{nodes} grid nodes, more than acoplan builds ({DEFAULT_MAX_NODES}); "
                                   "use larger cells")
 
-    t = tabs["terrain"]
     kind = t.get("kind")
     if kind is not None and kind not in _KINDS:
-        r.add("terrain.kind", f"expected one of {', '.join(_KINDS)}, got {kind!r} (raster windows: not yet; "
-                              "acoplan scenario files have no DEM terrain)"[:300])
+        r.add("terrain.kind", f"expected one of {', '.join(_KINDS)}, got {kind!r}"[:300])
+    dem = resample = crs = rbounds = None
+    geographic = False
+    if raster:
+        dem, resample, crs, rbounds, geographic = _check_raster(r, t, p, size)
     top = size[2] if size else 1e6
     base = r.span(t.get("base_m"), "terrain.base_m", Span(0.0, 0.0), lo=-1e5, hi=1e5)
     count = r.span(t.get("count"), "terrain.count", Span(0, 0), integer=True, lo=0, hi=10_000)
@@ -448,9 +512,14 @@ def load_family(path: str | Path) -> Family:
 
     v = tabs["vehicle"] or None
     if v:
-        for k in _SECTIONS["vehicle"][0]:
+        for k in _SECTIONS["vehicle"][0] + _SECTIONS["vehicle"][1]:
             if k in v:
                 r.number(v[k], f"vehicle.{k}", positive=True)
+        agl = v.get("max_agl_m")
+        if isinstance(agl, (int, float)) and not isinstance(agl, bool) and altitude is not None \
+                and altitude.hi > agl:
+            r.add("mission.altitude_m", f"high {altitude.hi:g} m is above the ceiling vehicle.max_agl_m = {agl:g} m: "
+                                        "start or goal would be over it")
     if r.problems:
         raise FamilyError(*r.problems)
     h = hashlib.sha256(_canonical({"family": data, "generator": GENERATOR_VERSION}).encode()).hexdigest()
@@ -461,7 +530,60 @@ def load_family(path: str | Path) -> Family:
         pit_depth_m=pit_depth or Span(1.0, 1.0), pit_width_m=pit_width or Span(1.0, 1.0), keep_clear_m=keep,
         placement=placement, corners=corners, corner_margin_m=cmargin, min_distance_m=min_dist,
         edge_margin_m=emargin, altitude_m=altitude, clearance_m=clearance, attempts=int(attempts),
-        vehicle=dict(v) if v else None)
+        vehicle=dict(v) if v else None, dem=dem, window_m=(size[0], size[1]) if raster else None,
+        resample_m=resample, crs=crs, raster_bounds=rbounds, raster_geographic=geographic)
+
+
+def _check_raster(r: "_Check", t: Mapping, family_path: Path, size):
+    """The raster of a raster-window family: its path (absolute), options, bounds and whether it is
+    geographic; the window must fit inside it. Reads the metadata only."""
+    import os
+
+    raw = t.get("dem")
+    if not isinstance(raw, str) or not raw.strip():
+        r.add("terrain.dem", f"expected the path of a raster file (relative to the family file), got {raw!r}"[:200])
+        return None, None, None, None, False
+    path = Path(raw).expanduser()
+    if not path.is_absolute():
+        path = family_path.resolve().parent / path
+    path = Path(os.path.abspath(path))
+    resample = r.number(t["resample_m"], "terrain.resample_m", positive=True, lo=0.01, hi=1e5) \
+        if "resample_m" in t else None
+    crs = t.get("crs")
+    if crs is not None and (not isinstance(crs, str) or not crs.strip()):
+        r.add("terrain.crs", f"expected a CRS as text (e.g. \"EPSG:32616\"), got {crs!r}"[:200])
+        crs = None
+    if not path.is_file():
+        r.add("terrain.dem", f"no such file: {path}")
+        return str(path), resample, crs, None, False
+    try:
+        import rasterio
+
+        with rasterio.open(path) as ds:
+            b = ds.bounds
+            geographic = bool(ds.crs is not None and ds.crs.is_geographic)
+            has_crs = ds.crs is not None
+    except Exception as exc:  # rasterio raises its own errors for files it cannot read
+        r.add("terrain.dem", f"{path} is not a raster rasterio can read: {exc}"[:300])
+        return str(path), resample, crs, None, False
+    if not has_crs and crs is None:
+        r.add("terrain.dem", f"{path} has no CRS: give terrain.crs")
+    bounds = (float(b.left), float(b.bottom), float(b.right), float(b.top))
+    if size:
+        wx, wy = _window_span(size[0], size[1], bounds, geographic)
+        if wx >= bounds[2] - bounds[0] or wy >= bounds[3] - bounds[1]:
+            r.add("terrain.window_m", f"a {size[0]:g} x {size[1]:g} m window does not fit inside the raster "
+                                      f"({bounds[2] - bounds[0]:g} x {bounds[3] - bounds[1]:g} "
+                                      f"{'degrees' if geographic else 'CRS units'})")
+    return str(path), resample, crs, bounds, geographic
+
+
+def _window_span(wx_m: float, wy_m: float, bounds, geographic: bool) -> tuple[float, float]:
+    """The window's size in the raster's units (degrees at the raster's central latitude)."""
+    if not geographic:
+        return wx_m, wy_m
+    lat = 0.5 * (bounds[1] + bounds[3])
+    return wx_m / (111_320.0 * math.cos(math.radians(lat))), wy_m / 110_574.0
 
 
 # ------------------------------------------------------------------------------------------ drawing
@@ -499,8 +621,8 @@ def _ceil1(x: float) -> float:
     return math.ceil(round(float(x) * 10.0, 6)) / 10.0
 
 
-def _endpoints_xy(family: Family, rng) -> tuple[tuple, tuple, str]:
-    X, Y = family.size_m[0], family.size_m[1]
+def _endpoints_xy(family: Family, rng, extent=None) -> tuple[tuple, tuple, str]:
+    X, Y = extent if extent is not None else (family.size_m[0], family.size_m[1])
     if family.placement == "opposite-corners":
         c = family.corners if family.corners != "any" else _CORNERS[int(rng.integers(0, 4))]
         mg = family.corner_margin_m
@@ -548,8 +670,64 @@ def _draw(family: Family, rng) -> tuple[dict, str]:
     terrain = Terrain(base, arr.reshape(-1, 5))
     top = family.size_m[2]
     clr = family.clearance_m
+    ends = _place_ends(family, rng, terrain, (s_xy, g_xy), top)
+    data = {
+        "world": {"size_m": [float(s) for s in family.size_m],
+                  "cell_m": family.cell_m if not isinstance(family.cell_m, list)
+                  else [float(c) for c in family.cell_m]},
+        "terrain": {"base_m": base, "peaks": peaks},
+        "mission": {"start_m": ends[0], "goal_m": ends[1], "clearance_m": float(clr)},
+    }
+    if family.vehicle:
+        data["vehicle"] = {k: float(v) for k, v in family.vehicle.items()}
+    text = f"{n_hills} hills, {n_pits} pits, base {base:g} m; {where}"
+    return data, text
+
+
+def _draw_raster(family: Family, rng) -> tuple[dict, str]:
+    """One draw of a raster window and a mission in it. Raises _DrawFailed."""
+    from acoplan.terrain.raster import DemError, DemSpec, read_dem
+    from acoplan.world import DEFAULT_MAX_NODES
+
+    west, south, east, north = family.raster_bounds
+    wx, wy = _window_span(family.window_m[0], family.window_m[1], family.raster_bounds, family.raster_geographic)
+    cx = float(rng.uniform(west + 0.5 * wx, east - 0.5 * wx))
+    cy = float(rng.uniform(south + 0.5 * wy, north - 0.5 * wy))
+    nd = 6 if family.raster_geographic else 1  # 0.1 m either way
+    win = [round(cx - 0.5 * wx, nd), round(cy - 0.5 * wy, nd), round(cx + 0.5 * wx, nd), round(cy + 0.5 * wy, nd)]
+    key = "bounds_lonlat" if family.raster_geographic else "bounds"
+    spec = DemSpec(family.dem, resample_m=family.resample_m, crs=family.crs, **{key: tuple(win)})
+    cell = family.cell_m if not isinstance(family.cell_m, list) else [float(c) for c in family.cell_m]
+    cell3 = (cell, cell, cell) if not isinstance(cell, list) else tuple(cell)
+    top = family.size_m[2]
+    try:
+        dw = read_dem(spec, cell3, top, DEFAULT_MAX_NODES)
+    except DemError as exc:
+        raise _DrawFailed("; ".join(f"{k}: {m}" for k, m in exc.problems)[:300]) from None
+    terrain = dw.terrain
+    X, Y = float(dw.size_xy[0]), float(dw.size_xy[1])
+    s_xy, g_xy, where = _endpoints_xy(family, rng, (X, Y))
+    s_xy = (_r1(s_xy[0]), _r1(s_xy[1]))
+    g_xy = (_r1(g_xy[0]), _r1(g_xy[1]))
+    ends = _place_ends(family, rng, terrain, (s_xy, g_xy), top)
+    terrain_tab = {"dem": family.dem, key: win}
+    if family.resample_m is not None:
+        terrain_tab["resample_m"] = float(family.resample_m)
+    if family.crs is not None:
+        terrain_tab["crs"] = family.crs
+    data = {"world": {"cell_m": cell, "top_m": float(top)}, "terrain": terrain_tab,
+            "mission": {"start_m": ends[0], "goal_m": ends[1], "clearance_m": float(family.clearance_m)}}
+    if family.vehicle:
+        data["vehicle"] = {k: float(v) for k, v in family.vehicle.items()}
+    lo, hi = float(terrain.posts_z.min()), float(terrain.posts_z.max())
+    return data, f"window {win} ({key}), relief {lo:.0f}-{hi:.0f} m; {where}"
+
+
+def _place_ends(family: Family, rng, terrain, xys, top) -> list:
+    """Start and goal altitudes above the terrain below them (rounded up to 0.1 m). Raises _DrawFailed."""
+    clr = family.clearance_m
     ends = []
-    for what, (x, y) in (("start", s_xy), ("goal", g_xy)):
+    for what, (x, y) in zip(("start", "goal"), xys):
         alt = family.altitude_m.draw(rng)
         h = float(terrain.height(np.array([x]), np.array([y]))[0])
         z = _ceil1(h + alt)
@@ -564,17 +742,7 @@ def _draw(family: Family, rng) -> tuple[dict, str]:
             raise _DrawFailed(f"{what} at ({x:g}, {y:g}, {z:g}): {c:.1f} m from the terrain (a steep slope), "
                               f"closer than the clearance {clr:g} m")
         ends.append([x, y, z])
-    data = {
-        "world": {"size_m": [float(s) for s in family.size_m],
-                  "cell_m": family.cell_m if not isinstance(family.cell_m, list)
-                  else [float(c) for c in family.cell_m]},
-        "terrain": {"base_m": base, "peaks": peaks},
-        "mission": {"start_m": ends[0], "goal_m": ends[1], "clearance_m": float(clr)},
-    }
-    if family.vehicle:
-        data["vehicle"] = {k: float(v) for k, v in family.vehicle.items()}
-    text = f"{n_hills} hills, {n_pits} pits, base {base:g} m; {where}"
-    return data, text
+    return ends
 
 
 def generate(family: Family, indices) -> tuple[list[GeneratedWorld], list[Skipped]]:
@@ -587,7 +755,7 @@ def generate(family: Family, indices) -> tuple[list[GeneratedWorld], list[Skippe
         reason = ""
         for attempt in range(1, family.attempts + 1):
             try:
-                data, what = _draw(family, rng)
+                data, what = (_draw_raster if family.kind == "raster-window" else _draw)(family, rng)
             except _DrawFailed as exc:
                 reason = str(exc)
                 continue
@@ -599,7 +767,8 @@ def generate(family: Family, indices) -> tuple[list[GeneratedWorld], list[Skippe
                                     f"python -m benchmarks.run <this file>."),
                     **data}
             try:  # the loader's own validation: start and goal inside the world and clear of the terrain
-                Scenario.from_dict(data, source=f"{family.path}#{i}")
+                Scenario.from_dict(data, source=f"{family.path}#{i}" if family.kind == "peaks"
+                                   else str(Path(family.path).parent / f"{name}.toml"))
             except ScenarioError as exc:
                 reason = "; ".join(exc.problems)[:500] or str(exc)
                 continue

@@ -109,6 +109,12 @@ CURVE_DECIMALS = 3
 #: apart) but stored thinned to about this spacing: a full-resolution store is ~40 MB per default run
 STORE_SPACING_M = 20.0
 STAGE_ORDER = {s: i for i, s in enumerate(STAGES)}
+#: refinement backends the benchmark can run (scp: the default, whose runs keep their keys and labels)
+REFINE_BACKENDS = ("scp", "gcs")
+#: the seed kind of the seed-free GCS reference (trajopt.gcs.reference)
+SEED_FREE = "seed-free"
+#: its time budget (s)
+SEED_FREE_BUDGET_S = 30.0
 #: a dask sweep whose cluster has had no worker this long gives up (finished runs are kept)
 NO_WORKER_TIMEOUT_S = 300.0
 
@@ -185,6 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"refine the paths of the first K seed indices of each stochastic planner "
                         f"(default: all --seeds, {QUICK_REFINE_SEEDS} with --quick; capped at --seeds). "
                         "Deterministic planners and the straight line are always refined once")
+    p.add_argument("--refine-backends", nargs="+", choices=REFINE_BACKENDS, default=["scp"], metavar="B",
+                   help="refinement backends (default: scp): every refined seed is refined by each; with gcs "
+                        "also the seed-free GCS reference (trajopt.gcs.reference) once per scenario. Runs of "
+                        "the default backend keep their keys (and labels refined(...)); gcs runs are labelled "
+                        "gcs:refined(...)")
     p.add_argument("--base-seed", type=int, default=0, metavar="S", help="base of the seed derivation (default 0)")
     p.add_argument("--aco-iterations", type=int, default=None, metavar="R",
                    help="override every ACO variant's n_iterations (R_max)")
@@ -238,13 +249,19 @@ def planner_options(planner: str, args) -> tuple[dict, dict]:
     return {}, {"planner": planner}
 
 
-def refine_setup(sc) -> tuple[object, object, dict]:
-    """(limits, options, JSON description) for trajopt.refine on a scenario."""
+def refine_setup(sc, backend: str = "scp") -> tuple[object, object, dict]:
+    """(limits, options, JSON description) for trajopt.refine on a scenario (default options but the backend)."""
     from trajopt import Limits, RefineOptions
 
     limits = Limits.from_scenario(sc)
-    options = RefineOptions()
+    options = RefineOptions() if backend == "scp" else RefineOptions(backend=backend)
     return limits, options, {"limits": jsonable(limits), "options": jsonable(options)}
+
+
+def refined_label(kind: str, backend: str = "scp") -> str:
+    """``refined(kind)`` for the default backend, ``gcs:refined(kind)`` for another."""
+    lab = label("refined", kind)
+    return lab if backend == "scp" else f"{backend}:{lab}"
 
 
 # ---------------------------------------------------------------------------------- workers
@@ -355,8 +372,19 @@ def _run_spline(sc, task) -> dict:
 
 
 def _run_refined(sc, task) -> dict:
-    from .pipeline import refine_stage, spline_stage, straight_seed
+    from .pipeline import judge_trajectory, refine_stage, spline_stage, straight_seed
 
+    backend = task.get("backend", "scp")
+    if task["planner"] == SEED_FREE:
+        from trajopt.gcs import reference
+
+        limits, options, _ = refine_setup(sc, backend)
+        traj = reference(sc, limits, time_budget_s=SEED_FREE_BUDGET_S, options=options)
+        out = judge_trajectory(sc, traj, limits, options, 0).fields()
+        out["backend"] = backend
+        if len(out["path_m"]):
+            _store_curve(out, "trajectory")
+        return out
     if task["planner"] == STRAIGHT:
         seed_path = straight_seed(sc)
     elif task["planner"].startswith("spline("):
@@ -369,9 +397,11 @@ def _run_refined(sc, task) -> dict:
         seed_path = np.asarray(task["input_path"], dtype=float).reshape(-1, 3)
         if len(seed_path) < 2:
             return {"status": "no-input", "message": f"no seed path to refine ({task['input_status']})"}
-    limits, options, _ = refine_setup(sc)
+    limits, options, _ = refine_setup(sc, backend)
     rec, _traj = refine_stage(sc, seed_path, limits, options)
     out = rec.fields()
+    if backend != "scp":
+        out["backend"] = backend
     if len(out["path_m"]):
         _store_curve(out, "trajectory")
     return out
@@ -472,9 +502,9 @@ class Benchmark:
                 if "spline" in st:
                     n += k
                 if "refined" in st:
-                    n += r * (2 if "spline" in st else 1)
+                    n += r * (2 if "spline" in st else 1) * len(self._backends())
             if "refined" in st:
-                n += 1
+                n += len(self._backends()) + (1 if "gcs" in self._backends() else 0)
         return n
 
     # -- tasks --------------------------------------------------------------------
@@ -487,19 +517,41 @@ class Benchmark:
                 "input_path": None if source is None else source.get("path_m") or [],
                 "input_status": None if source is None else f"{source.get('label')}: {source.get('status')}"}
 
-    def _refine_config(self, ref: ScenarioRef) -> dict:
-        if ref.sha256 not in self._refine_cfg:
-            self._refine_cfg[ref.sha256] = refine_setup(self.scenarios[ref.sha256])[2]
-        return self._refine_cfg[ref.sha256]
+    def _refine_config(self, ref: ScenarioRef, backend: str = "scp") -> dict:
+        k = (ref.sha256, backend)
+        if k not in self._refine_cfg:
+            self._refine_cfg[k] = refine_setup(self.scenarios[ref.sha256], backend)[2]
+        return self._refine_cfg[k]
+
+    def _backends(self) -> list[str]:
+        return [b for b in REFINE_BACKENDS if b in getattr(self.args, "refine_backends", ["scp"])]
+
+    def _refined_task(self, ref, kind, seed_index, seed, backend, key_parts, config, source=None):
+        """A refined task of one backend; the default backend's key and label are those of before."""
+        cfg = self._refine_config(ref, backend)
+        if backend == "scp":
+            key = stable_hash(RECORD_VERSION, "refined", *key_parts(cfg))
+        else:
+            key = stable_hash(RECORD_VERSION, "refined", *key_parts(cfg), {"backend": backend})
+        task = self._task(ref, "refined", kind, seed_index, seed, key, dict(config, refine=cfg), source=source)
+        if backend != "scp":
+            task["label"] = refined_label(kind, backend)
+            task["backend"] = backend
+        return task
 
     def initial_tasks(self) -> list[dict]:
         tasks = []
         for ref in self.refs:
             if "refined" in self.args.stages:
-                cfg = self._refine_config(ref)
-                key = stable_hash(RECORD_VERSION, "refined", ref.sha256, STRAIGHT, cfg,
-                                  self._code(STRAIGHT, *self.code))
-                tasks.append(self._task(ref, "refined", STRAIGHT, 0, None, key, {"refine": cfg}))
+                for b in self._backends():
+                    tasks.append(self._refined_task(
+                        ref, STRAIGHT, 0, None, b,
+                        lambda cfg: (ref.sha256, STRAIGHT, cfg, self._code(STRAIGHT, *self.code)), {}))
+                if "gcs" in self._backends():
+                    tasks.append(self._refined_task(
+                        ref, SEED_FREE, 0, None, "gcs",
+                        lambda cfg: (ref.sha256, SEED_FREE, cfg, SEED_FREE_BUDGET_S, self._code(SEED_FREE, *self.code)),
+                        {}))
             for p in self.args.planners:
                 options, cfg = self._planner_cfg[p]
                 for i in self.seed_indices(p):
@@ -523,16 +575,16 @@ class Benchmark:
                                       {"source": rec["config"], "spline": SPLINE_OPTIONS}, source=rec))
         if rec["stage"] in ("raw", "spline") and "refined" in st \
                 and rec["seed_index"] in self.refine_indices(rec["planner"]):
-            cfg = self._refine_config(ref)
             kind = rec["planner"] if rec["stage"] == "raw" else f"spline({rec['planner']})"
-            key = stable_hash(RECORD_VERSION, "refined", rec["key"], cfg, self._code(kind, *self.code))
-            task = self._task(ref, "refined", kind, rec["seed_index"], rec["seed"], key,
-                              {"source": rec["config"], "refine": cfg}, source=rec)
-            if rec["stage"] == "spline":
-                # the worker recomputes the spline from the raw path (the store holds thinned samples)
-                raw = self.records[rec["source_key"]]
-                task["input_path"] = raw.get("path_m") or [] if rec.get("path_m") else []
-            out.append(task)
+            for b in self._backends():
+                task = self._refined_task(ref, kind, rec["seed_index"], rec["seed"], b,
+                                          lambda cfg: (rec["key"], cfg, self._code(kind, *self.code)),
+                                          {"source": rec["config"]}, source=rec)
+                if rec["stage"] == "spline":
+                    # the worker recomputes the spline from the raw path (the store holds thinned samples)
+                    raw = self.records[rec["source_key"]]
+                    task["input_path"] = raw.get("path_m") or [] if rec.get("path_m") else []
+                out.append(task)
         return out
 
     # -- execution -------------------------------------------------------------------
@@ -563,7 +615,7 @@ class Benchmark:
             n += 1
             if t["stage"] == "spline" and "refined" in self.args.stages \
                     and t["seed_index"] in self.refine_indices(t["planner"]):
-                n += 1  # its refined(spline(...))
+                n += len(self._backends())  # its refined(spline(...)), per backend
         return n
 
     def run(self, make_executor=None) -> None:
@@ -774,7 +826,7 @@ def _generate_worlds(args, fams, fam_figures, out: Path, refs: list, scenarios: 
     """
     from acoplan import Scenario, ScenarioError
 
-    from .common import file_sha256
+    from .common import scenario_sha256
     from .families import generate, worlds_dir, write_worlds
 
     entries = []
@@ -798,7 +850,7 @@ def _generate_worlds(args, fams, fam_figures, out: Path, refs: list, scenarios: 
                 entry["skipped"].append({"index": w.index, "reason": f"written file refused: {exc}"[:500],
                                          "attempts": w.attempt})
                 continue
-            sha = file_sha256(pth)
+            sha = scenario_sha256(sc, pth)  # (a raster window: the file and the surface it gives)
             entry["worlds"].append({"index": w.index, "name": sc.name, "sha256": sha, "path": str(pth.resolve()),
                                     "draw": w.attempt})
             if sha in scenarios:

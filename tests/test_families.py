@@ -268,3 +268,62 @@ def test_a_family_with_no_placeable_world_is_an_error(tmp_path, capsys):
     # the store is released: the same --out can be used again at once
     assert bench_run.main([str(REPO / "tests" / "data" / "small.toml"), "--planners", "astar", "--stages", "raw",
                            "--jobs", "1", "--no-plots", "--out", str(tmp_path / "o")]) == 0
+
+
+# -- windows of a DEM ------------------------------------------------------------------------------
+JB_WINDOWS = REPO / "data" / "families" / "jacksboro-windows.toml"
+
+
+def _write(tmp_path, text, name="fam.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_raster_windows_are_deterministic_valid_worlds_inside_the_dem(tmp_path):
+    fam = F.load_family(JB_WINDOWS)
+    assert fam.kind == "raster-window" and fam.raster_geographic
+    worlds, skipped = F.generate(fam, range(4))
+    again, _ = F.generate(F.load_family(JB_WINDOWS), range(4))
+    assert [w.text for w in worlds] == [w.text for w in again]
+    assert len(worlds) + len(skipped) == 4 and len(worlds) >= 3
+    west, south, east, north = fam.raster_bounds
+    seen = set()
+    for w in worlds:
+        t = tomllib.loads(w.text)
+        lo_lon, lo_lat, hi_lon, hi_lat = t["terrain"]["bounds_lonlat"]
+        assert west <= lo_lon < hi_lon <= east and south <= lo_lat < hi_lat <= north
+        seen.add((lo_lon, lo_lat))
+        path = F.write_worlds(tmp_path, fam, [w])[0]
+        sc = Scenario.load(path)  # an ordinary scenario file over the DEM
+        assert sc.dem is not None and sc.vehicle.max_agl_m == 120.0
+        # about the window's size (the loader reprojects to UTM and resamples to 80 m posts)
+        assert abs(sc.world.size_m[0] - 5000.0) < 400.0 and abs(sc.world.size_m[1] - 5000.0) < 400.0
+        agl = sc.terrain.vertical_gap(np.array([sc.start_m, sc.goal_m]))
+        assert (agl >= 60.0 - 1e-9).all() and (agl <= 110.0 + 0.1).all()
+    assert len(seen) == len(worlds)  # windows at different places
+
+
+@pytest.mark.parametrize("change,key", [
+    (("window_m = [5000.0, 5000.0]", "window_m = [5e5, 5000.0]"), "terrain.window_m"),
+    (('dem = "../dem/jacksboro_fault_dem.tif"', 'dem = "nowhere.tif"'), "terrain.dem"),
+    (("top_m = 1400.0", "size_m = [1.0, 1.0, 1.0]"), "world.size_m"),
+    (('kind = "raster-window"', 'kind = "raster-window"\ncount = 3'), "terrain.count"),
+    (("altitude_m = [60.0, 110.0]", "altitude_m = [60.0, 150.0]"), "mission.altitude_m"),
+])
+def test_a_bad_raster_window_family_names_the_key(tmp_path, change, key):
+    text = JB_WINDOWS.read_text().replace(*change)
+    # keep the DEM reachable from the copy's folder
+    text = text.replace('dem = "../dem/', f'dem = "{REPO}/data/dem/')
+    with pytest.raises(F.FamilyError) as exc:
+        F.load_family(_write(tmp_path, text))
+    assert key in str(exc.value)
+
+
+def test_a_not_raster_dem_is_refused(tmp_path):
+    bad = tmp_path / "bad.tif"
+    bad.write_text("not a raster")
+    text = JB_WINDOWS.read_text().replace('dem = "../dem/jacksboro_fault_dem.tif"', f'dem = "{bad}"')
+    with pytest.raises(F.FamilyError) as exc:
+        F.load_family(_write(tmp_path, text))
+    assert "terrain.dem" in str(exc.value) and "not a raster" in str(exc.value)
