@@ -25,7 +25,8 @@ import numpy as np
 
 from .common import finite_or_none, independent_check, uniform_resample
 
-__all__ = ["StageRecord", "plan_stage", "spline_stage", "refine_stage", "straight_seed", "SPLINE_OPTIONS"]
+__all__ = ["StageRecord", "plan_stage", "spline_stage", "refine_stage", "judge_trajectory", "straight_seed",
+           "SPLINE_OPTIONS"]
 
 #: the paper's spline: chord-length parameter, not-a-knot ends, samples every <= 5 m
 SPLINE_OPTIONS = {"parametrization": "chord", "bc_type": "not-a-knot", "spacing_m": 5.0}
@@ -159,16 +160,29 @@ def refine_stage(sc, seed_path, limits=None, options=None, **refine_kw):
     limits = limits or trajopt.Limits.from_scenario(sc)
     options = options or trajopt.RefineOptions()
     traj = trajopt.refine(sc, seed_path, limits=limits, options=options, **refine_kw)
+    return judge_trajectory(sc, traj, limits, options, len(seed_path), **refine_kw), traj
+
+
+def judge_trajectory(sc, traj, limits, options, seed_points: int, **refine_kw) -> StageRecord:
+    """The record of a refined trajectory (``trajopt.refine``'s or ``trajopt.gcs.reference``'s), judged."""
+    import trajopt
+
     m = traj.metrics
     rec = StageRecord("refined", status=str(traj.status), message=str(traj.message), iterations=traj.iterations,
                       time_s=float(traj.solve_time_s), claimed_feasible=bool(traj.feasible),
                       reported_length_m=finite_or_none(m.length_m),
-                      info={"trajopt_metrics": m.to_dict(), "seed_points": int(len(seed_path))})
+                      info={"trajopt_metrics": m.to_dict(), "seed_points": int(seed_points)})
+    if traj.backend == "gcs":
+        g = dict(traj.info.get("gcs") or {})
+        rec.info["gcs"] = {k: g.get(k) for k in ("n_boxes", "length_m", "meets_curvature", "solve_time_s",
+                                                 "gcs_time_s", "seed_free") if k in g}
+        if "polish" in g:
+            rec.info["gcs"]["polish"] = {k: g["polish"].get(k) for k in ("reason", "status", "iterations", "time_s")}
     pos = np.asarray(traj.positions_m, dtype=float).reshape(-1, 3)
     times = np.asarray(traj.times_s, dtype=float).reshape(-1)
     if not (len(pos) >= 2 and np.isfinite(pos).all() and np.isfinite(times).all()):
         rec.feasible = False
-        return rec, traj
+        return rec
     vel = np.asarray(traj.velocities_mps, dtype=float).reshape(-1, 3)
     acc = np.asarray(traj.accelerations_mps2, dtype=float).reshape(-1, 3)
     rec.path_m, rec.times_s, rec.velocities_mps, rec.accelerations_mps2 = pos, times, vel, acc
@@ -195,4 +209,4 @@ def refine_stage(sc, seed_path, limits=None, options=None, **refine_kw):
     rec.feasible = bool(rec.collision_free and rec.within_limits and chk.feasible)
     if chk.failures:
         rec.check_message = (rec.check_message + "; " if rec.check_message else "") + chk.message
-    return rec, traj
+    return rec

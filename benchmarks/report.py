@@ -258,33 +258,66 @@ def _spline_table(runs_by_label, planners, sc) -> str:
 
 # ------------------------------------------------------------------------------ table 2
 
+#: label prefixes of the refinement backends other than the default (benchmarks.run.refined_label)
+_BACKEND_PREFIX = {"gcs": "gcs:"}
+#: the seed kind of the seed-free GCS reference (benchmarks.run.SEED_FREE)
+_SEED_FREE = "seed-free"
+
+
 def _seeding_table(runs_by_label, planners, sc) -> str:
+    """Table 2. With runs of a second backend (``--refine-backends scp gcs``) it gains a Backend column,
+    the seed-free GCS reference row and each length relative to that reference; without, it is the
+    table it always was."""
     kinds = [STRAIGHT]
     for p in planners:
         kinds += [p, f"spline({p})"]
     v = sc.vehicle
+    others = [b for b, pre in _BACKEND_PREFIX.items()
+              if any(lab.startswith(pre + "refined(") for lab in runs_by_label)]
+    ref_len = None
+    if others:
+        ref_runs = runs_by_label.get(_BACKEND_PREFIX["gcs"] + label("refined", _SEED_FREE), [])
+        ref_vals = _vals([r for r in ref_runs if _has_path(r)], "length_m")
+        ref_len = float(np.median(ref_vals)) if ref_vals else None
+        kinds = kinds + [_SEED_FREE]
     rows = []
     for kind in kinds:
-        runs = runs_by_label.get(label("refined", kind), [])
-        if not runs:
-            continue
-        traj = [r for r in runs if _has_path(r)]
-        rows.append([
-            f"`{kind}`" + _ref_mark(kind), len(runs), _rate(runs),
-            _rate(runs, lambda r: bool(r.get("claimed_feasible"))),
-            _rate(traj, lambda r: bool(r.get("collision_free"))) if traj else "—",
-            _stat(_vals(traj, "length_m", only_ok=False), 1),
-            _sci(_vals(traj, "max_curvature_per_m", only_ok=False)),
-            _stat(_vals(traj, "max_speed_mps", only_ok=False), 2),
-            _stat(_vals(traj, "min_clearance_m", only_ok=False), 1),
-            _stat(_vals(runs, "iterations", only_ok=False), 0),
-            _stat(_vals(runs, "time_s", only_ok=False), 2),
-        ])
+        for backend in ["scp"] + others:
+            lab = label("refined", kind) if backend == "scp" else _BACKEND_PREFIX[backend] + label("refined", kind)
+            runs = runs_by_label.get(lab, [])
+            if runs:
+                rows.append(_seeding_row(kind, backend if others else None, runs, ref_len))
     header = ["Seed kind", "Runs", "Refined feasible (verified)", "trajopt says feasible",
               "collision-free", "Length (m)", f"Max curvature (1/m; limit {1 / v.min_turn_radius_m:.3g})",
               f"Max speed (m/s; limit {v.v_max_mps:g})", f"Min clearance (m; required {sc.clearance_m:g})",
               "SCP iterations", "Solve time (s)"]
+    if others:
+        header = header[:2] + ["Backend"] + header[2:6] + ["Length / seed-free GCS"] + header[6:]
     return _table(header, rows)
+
+
+def _seeding_row(kind, backend, runs, ref_len):
+    traj = [r for r in runs if _has_path(r)]
+    row = _seeding_cells(kind, runs, traj)
+    if backend is None:
+        return row
+    lens = _vals(traj, "length_m")
+    rel = f"{float(np.median(lens)) / ref_len:.4f}" if (lens and ref_len) else "—"
+    return row[:2] + [backend] + row[2:6] + [rel] + row[6:]
+
+
+def _seeding_cells(kind, runs, traj):
+    return [
+        f"`{kind}`" + _ref_mark(kind), len(runs), _rate(runs),
+        _rate(runs, lambda r: bool(r.get("claimed_feasible"))),
+        _rate(traj, lambda r: bool(r.get("collision_free"))) if traj else "—",
+        _stat(_vals(traj, "length_m", only_ok=False), 1),
+        _sci(_vals(traj, "max_curvature_per_m", only_ok=False)),
+        _stat(_vals(traj, "max_speed_mps", only_ok=False), 2),
+        _stat(_vals(traj, "min_clearance_m", only_ok=False), 1),
+        _stat(_vals(runs, "iterations", only_ok=False), 0),
+        _stat(_vals(runs, "time_s", only_ok=False), 2),
+    ]
 
 
 # ------------------------------------------------------------------------------ table 3

@@ -187,3 +187,23 @@ def test_cone_world_plans_smooths_and_refines(cone_scenario):
     builds = dict(world.builds)
     again = world.plan("astar", start_m=[150.0, 80.0, 90.0])
     assert again.success and dict(world.builds) == builds
+
+
+def test_the_generic_height_bounds_hold_on_another_kind(cone_scenario):
+    """A kind that brings only the interface's primitives gets rigorous height ranges from its slope bound,
+    so the GCS corridor works over it too."""
+    cone = cone_scenario.terrain
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        x0, y0 = rng.uniform(0, 1900, 2)
+        x1, y1 = x0 + rng.uniform(1, 400), y0 + rng.uniform(1, 400)
+        lo, hi = cone.height_range(x0, x1, y0, y1, tol_m=2.0)
+        xs, ys = np.meshgrid(np.linspace(x0, x1, 60), np.linspace(y0, y1, 60))
+        h = cone.height(xs.ravel(), ys.ravel())
+        assert lo <= h.min() + 1e-9 and h.max() <= hi + 1e-9
+        assert hi - lo <= (h.max() - h.min()) + 2 * 2.0 + 1e-6  # within the tolerance asked
+    from trajopt import RefineOptions, refine
+
+    traj = refine(cone_scenario, acoplan.plan(cone_scenario, "astar").path, options=RefineOptions(backend="gcs"))
+    assert traj.feasible, traj.message
+    assert min(exact_cone_clearance(cone, q) for q in traj.positions_m) >= cone_scenario.clearance_m - 1e-6

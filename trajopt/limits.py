@@ -106,8 +106,9 @@ class RefineOptions:
     General
     -------
     backend ["scp"] : "scp" (sequential convex programming, QPs solved by
-        OSQP through Drake) or "kto" (Drake's KinematicTrajectoryOptimization,
-        a B-spline NLP solved by SNOPT or IPOPT).
+        OSQP through Drake), "kto" (Drake's KinematicTrajectoryOptimization,
+        a B-spline NLP solved by SNOPT or IPOPT) or "gcs" (Drake's
+        GcsTrajectoryOptimization over a certified corridor, Clarabel).
     sample_spacing_m [5.0] : spacing of the dense output samples, in
         [0.5, 10] m (finer would only multiply the samples: the check's
         certification resolves 0.5 m).
@@ -180,6 +181,28 @@ class RefineOptions:
     kto_solver ["snopt"] : "snopt" or "ipopt" (the other is the fallback).
     kto_max_iterations [3000] : major iterations (SNOPT) / iterations (IPOPT).
 
+    GCS (backend "gcs", see :mod:`trajopt.gcs` and docs/gcs.md)
+    -----------------------------------------------------------
+    gcs_order [3] : order of the Bezier piece in each box (2..9; 3 with C2
+        continuity met the curvature limit directly most often, docs/gcs.md).
+    gcs_continuity [2] : path continuity of orders 1..this at the box junctions
+        (1..gcs_order - 1).
+    gcs_time_weight [0.02] : weight of the duration (minutes) against the path
+        length (km) in the GCS cost, per unit of v_max (0 leaves the segment
+        durations free, which measured a degenerate, kinked curve; 0.1 added
+        0.3 % of length on complex).
+    gcs_run_m [100.0] : the seed's ground track is cut into runs fitting in
+        squares of this side, one initial corridor box each.
+    gcs_box_margin_m [2.0] : the corridor boxes are certified this much beyond
+        the clearance (and under the ceiling).
+    gcs_corridor ["sloped"] : the corridor's regions: "sloped" (boxes cut by a
+        certified sloped floor, and a parallel ceiling under a ceiling, fitted
+        to the terrain) or "box" (axis-aligned boxes); see
+        :func:`acoplan.corridor.corridor` and docs/gcs.md.
+    gcs_polish ["auto"] : "auto" (run the SCP from the GCS curve when that
+        breaks the curvature limit or a boundary velocity is given),
+        "always" or "never".
+
     Validation
     ----------
     Construction raises ValueError naming the field and its allowed range
@@ -234,12 +257,27 @@ class RefineOptions:
     kto_clearance_samples: int | None = None
     kto_solver: str = "snopt"
     kto_max_iterations: int = 3000
+    # GCS
+    gcs_order: int = 3
+    gcs_continuity: int = 2
+    gcs_time_weight: float = 0.02
+    gcs_run_m: float = 100.0
+    gcs_box_margin_m: float = 2.0
+    gcs_polish: str = "auto"
+    gcs_corridor: str = "sloped"
 
     def __post_init__(self):
         for name, (lo, hi, kw) in _RANGES.items():
             object.__setattr__(self, name, _check_number("RefineOptions", name, getattr(self, name), lo, hi, **kw))
-        if self.backend not in ("scp", "kto"):
-            raise ValueError(f"RefineOptions.backend must be 'scp' or 'kto', got {self.backend!r}")
+        if self.backend not in ("scp", "kto", "gcs"):
+            raise ValueError(f"RefineOptions.backend must be 'scp', 'kto' or 'gcs', got {self.backend!r}")
+        if self.gcs_corridor not in ("box", "sloped"):
+            raise ValueError(f"RefineOptions.gcs_corridor must be 'box' or 'sloped', got {self.gcs_corridor!r}")
+        if self.gcs_polish not in ("auto", "always", "never"):
+            raise ValueError(f"RefineOptions.gcs_polish must be 'auto', 'always' or 'never', got {self.gcs_polish!r}")
+        if self.gcs_continuity >= self.gcs_order:
+            raise ValueError(f"RefineOptions.gcs_continuity ({self.gcs_continuity}) must be < gcs_order "
+                             f"({self.gcs_order})")
         if self.distance not in ("analytic", "fcl"):
             raise ValueError(f"RefineOptions.distance must be 'analytic' or 'fcl', got {self.distance!r}")
         if self.solver not in ("osqp", "clarabel"):
@@ -297,4 +335,9 @@ _RANGES = {
     "kto_control_points": (5, 500, _INT_NONE),
     "kto_clearance_samples": (1, 5000, _INT_NONE),
     "kto_max_iterations": (1, 1_000_000, _INT),
+    "gcs_order": (2, 9, _INT),
+    "gcs_continuity": (1, 8, _INT),
+    "gcs_time_weight": (0.0, 1e6, {}),
+    "gcs_run_m": (10.0, 1e5, {}),
+    "gcs_box_margin_m": (0.0, 100.0, {}),
 }

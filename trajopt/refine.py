@@ -125,6 +125,10 @@ def refine(scenario, seed_path, limits: Limits | None = None, options: RefineOpt
         from .kto import kto_optimize
 
         out = kto_optimize(scenario, seed, lim, opt, vs, ve)
+    elif opt.backend == "gcs":
+        from .gcs import gcs_optimize
+
+        out = gcs_optimize(scenario, seed, lim, opt, vs, ve)
     else:
         from .scp import scp_optimize
 

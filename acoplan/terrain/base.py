@@ -189,6 +189,34 @@ class TerrainModel:
         """An upper bound of the spectral norm of the Hessian of h anywhere."""
         raise NotImplementedError
 
+    def height_range(self, x0: float, x1: float, y0: float, y1: float, tol_m: float = 0.5) -> tuple[float, float]:
+        """Rigorous (lo, hi) with lo <= h <= hi on the rectangle [x0, x1] x [y0, y1] (not sampled);
+        within about ``tol_m`` of the true extremes. See :mod:`acoplan.terrain.bounds`.
+
+        This generic bound serves any kind: the rectangle cut into pieces, each bounded by the
+        height at its centre -+ :meth:`slope_bound` times its half-diagonal (the kinds override
+        it with tighter ones)."""
+        g = float(self.slope_bound())
+        diag = math.hypot(x1 - x0, y1 - y0)
+        k = int(min(max(math.ceil(g * diag / (2.0 * max(tol_m, 1e-9))), 1), 256))
+        lo, hi = self.cell_bounds(np.linspace(x0, x1, k + 1), np.linspace(y0, y1, k + 1))
+        return float(lo.min()), float(hi.max())
+
+    def cell_bounds(self, xe, ye) -> tuple[np.ndarray, np.ndarray]:
+        """Rigorous (lo, hi) tables, shape (len(xe) - 1, len(ye) - 1), of h on the cells of the grid with
+        edges xe x ye (for fast range queries; see :class:`acoplan.terrain.bounds.BoundGrid`).
+
+        Generic: the height at each cell's centre -+ :meth:`slope_bound` times its half-diagonal."""
+        xe = np.asarray(xe, dtype=float)
+        ye = np.asarray(ye, dtype=float)
+        xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
+        r = 0.5 * np.hypot(np.diff(xe)[:, None], np.diff(ye)[None, :])
+        h = self.height_grid(xc, yc)
+        g = float(self.slope_bound())
+        # (+ a rounding allowance: the centre's height is a float computation)
+        pad = g * r + 1e-9 * (1.0 + np.abs(h))
+        return h - pad, h + pad
+
     # -- generic ----------------------------------------------------------------------------------
     def height_grid(self, xs, ys) -> np.ndarray:
         """Heights on the grid xs x ys, shape (len(xs), len(ys))."""

@@ -406,6 +406,18 @@ class PeakTerrain(TerrainModel):
             total += abs(ph) * math.sqrt(a * a + c * c + 2.0 * b * b)
         return total
 
+    def height_range(self, x0: float, x1: float, y0: float, y1: float, tol_m: float = 0.5) -> tuple[float, float]:
+        """Rigorous (lo, hi) of the height on a rectangle: per-peak separable Gaussian bounds summed, with
+        branch and bound (:func:`acoplan.terrain.bounds.peak_height_range`)."""
+        from .bounds import peak_height_range
+
+        return peak_height_range(self.base_m, self.peaks, x0, x1, y0, y1, tol_m)
+
+    def cell_bounds(self, xe, ye) -> tuple[np.ndarray, np.ndarray]:
+        from .bounds import peak_cell_bounds
+
+        return peak_cell_bounds(self.base_m, self.peaks, xe, ye)
+
     def slope_bound(self) -> float:
         """An upper bound of |grad height| anywhere (sum of per-peak maxima)."""
         total = 0.0

@@ -1194,6 +1194,18 @@ class RasterTerrain(TerrainModel):
     def slope_bound(self) -> float:
         return float(self._slope_table()[0].max())
 
+    def height_range(self, x0: float, x1: float, y0: float, y1: float, tol_m: float = 0.5) -> tuple[float, float]:
+        """Rigorous (lo, hi) of the surface on a rectangle: Bernstein bounds of the spline patches it
+        overlaps, restricted to it (:func:`acoplan.terrain.bounds.raster_height_range`)."""
+        from .bounds import raster_height_range
+
+        return raster_height_range(self, x0, x1, y0, y1, tol_m)
+
+    def cell_bounds(self, xe, ye) -> tuple[np.ndarray, np.ndarray]:
+        from .bounds import raster_cell_bounds
+
+        return raster_cell_bounds(self, xe, ye)
+
     def hessian_bound(self) -> float:
         """Infinite: the surface has kinks (the border, where the clamped extension starts, and the
         coast under ``sea_surface``); inside a spline cell the Hessian is bounded

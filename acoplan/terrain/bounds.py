@@ -1,0 +1,376 @@
+"""Rigorous bounds of the terrain height on rectangles (plain numpy).
+
+``height_range(x0, x1, y0, y1)`` of a terrain kind returns ``(lo, hi)`` with
+``lo <= h(x, y) <= hi`` for every (x, y) of the rectangle: a certificate, not a
+sample. The corridor (:mod:`acoplan.corridor`) certifies its boxes with it.
+
+Peak model
+    ``h = base + sum_i h_i ex_i(x) ey_i(y)`` with 1-D Gaussian factors
+    ``ex_i(x) = exp(-((x - x_i) / sx_i)^2)``. On an interval a factor is largest
+    at the clamped centre and smallest at the endpoint farther from the centre;
+    the factors are positive, so on a rectangle one peak lies between
+    ``h_i min ex min ey`` and ``h_i max ex max ey`` (swapped for h_i < 0), and the
+    sum of these bounds the sum. Each peak's extremes lie in different places,
+    so the sum is loose on a large rectangle; a best-first branch and bound
+    splits the rectangles whose bound can still beat the best value sampled so
+    far by more than ``tol_m`` (the sampled values are true heights, so the
+    result is within ``tol_m`` of the true extreme when the search completes,
+    and rigorous whenever it stops).
+
+Raster (bicubic spline)
+    The rectangle is clamped to the posts (outside them the surface is the
+    clamped extension, so its range there is the range on the clamped
+    rectangle), cut at the spline cells, and each piece's bicubic is rewritten
+    in the piece's own coordinates and then in the Bernstein basis, whose
+    least and largest coefficients bound the polynomial (the same bounds as
+    ``raster._box_bounds``, vectorised); a rounding allowance of
+    ``64 eps sum |P|`` is added. With the sea surface the bounds are clipped at
+    0 like the surface. The same branch and bound tightens them.
+
+``cell_bounds(xe, ye)`` tables the bounds of every cell of a grid at once
+(for the peaks a pair of matrix products, since the bounds factorise), and
+:class:`BoundGrid` answers range queries on unions of cells from them: the
+corridor's face-by-face growth asks thousands of them.
+
+Every bound carries a rounding allowance (the peaks: ``1e-9`` of
+``|base| + sum |h_i|``); the tests compare the bounds against dense sampling
+and against scipy's RectBivariateSpline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["peak_rect_bounds", "peak_height_range", "peak_cell_bounds", "raster_piece_bounds",
+           "raster_height_range", "raster_cell_bounds", "raster_subbox_bounds", "BoundGrid", "bound_grid"]
+
+_PEAK_ROUND = 1e-9
+_RASTER_ROUND = 64.0 * 2.0 ** -52
+#: most rectangles kept open by one branch and bound (then the open ones' bounds are returned: rigorous)
+_MAX_OPEN = 4096
+_MAX_ROUNDS = 14
+
+
+# -- the peak model ----------------------------------------------------------------------------------
+def _factor_range(c, s, a, b):
+    """(min, max) of exp(-((x - c) / s)^2) on [a, b]; c, s (P,), a, b (R,) -> (R, P) each."""
+    a = np.asarray(a, dtype=float)[:, None]
+    b = np.asarray(b, dtype=float)[:, None]
+    cm = np.clip(c[None, :], a, b)
+    far = np.maximum(np.abs(a - c[None, :]), np.abs(b - c[None, :]))
+    mx = np.exp(-(((cm - c[None, :]) / s[None, :]) ** 2))
+    mn = np.exp(-((far / s[None, :]) ** 2))
+    return mn, mx
+
+
+def _peak_allowance(base, peaks) -> float:
+    return _PEAK_ROUND * (abs(float(base)) + float(np.abs(peaks[:, 2]).sum()) + 1.0)
+
+
+def peak_rect_bounds(base, peaks, x0, x1, y0, y1):
+    """Per-rectangle (lo, hi) arrays of the peak model (separable per-peak bounds summed), vectorised."""
+    peaks = np.asarray(peaks, dtype=float).reshape(-1, 5)
+    x0, x1, y0, y1 = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (x0, x1, y0, y1))
+    e = _peak_allowance(base, peaks)
+    if len(peaks) == 0:
+        z = np.full(x0.shape, float(base))
+        return z - e, z + e
+    exn, exx = _factor_range(peaks[:, 0], peaks[:, 3], x0, x1)
+    eyn, eyx = _factor_range(peaks[:, 1], peaks[:, 4], y0, y1)
+    h = peaks[:, 2][None, :]
+    pos = h >= 0
+    top = np.where(pos, h * exx * eyx, h * exn * eyn)
+    bot = np.where(pos, h * exn * eyn, h * exx * eyx)
+    return float(base) + bot.sum(axis=1) - e, float(base) + top.sum(axis=1) + e
+
+
+def peak_cell_bounds(base, peaks, xe, ye):
+    """(lo, hi) tables (len(xe) - 1, len(ye) - 1) of the peak model on the cells of a grid: since the
+    per-peak bounds factorise, each table is one matrix product."""
+    peaks = np.asarray(peaks, dtype=float).reshape(-1, 5)
+    xe = np.asarray(xe, dtype=float)
+    ye = np.asarray(ye, dtype=float)
+    e = _peak_allowance(base, peaks)
+    shape = (len(xe) - 1, len(ye) - 1)
+    if len(peaks) == 0:
+        z = np.full(shape, float(base))
+        return z - e, z + e
+    exn, exx = _factor_range(peaks[:, 0], peaks[:, 3], xe[:-1], xe[1:])  # (nx, P)
+    eyn, eyx = _factor_range(peaks[:, 1], peaks[:, 4], ye[:-1], ye[1:])
+    h = peaks[:, 2]
+    hp = np.maximum(h, 0.0)
+    hn = np.minimum(h, 0.0)
+    hi = (exx * hp) @ eyx.T + (exn * hn) @ eyn.T
+    lo = (exn * hp) @ eyn.T + (exx * hn) @ eyx.T
+    # the matrix product's own rounding is within the allowance (|terms| <= sum |h|)
+    return float(base) + lo - e, float(base) + hi + e
+
+
+def _branch_and_bound(rects, aux, bound_fn, value_fn, tol, want_max):
+    """A rigorous extreme (the max when ``want_max``, else the min) over the union of ``rects`` (R, 4)
+    [x0, x1, y0, y1], within ``tol`` of the true one when the search completes.
+
+    ``bound_fn(rects, aux) -> (lo, hi)`` per rectangle; ``value_fn(x, y)`` true heights. A rectangle is
+    closed once its bound cannot beat the best sampled value by more than ``tol``; the others are
+    split in four (``aux`` rides along with each child)."""
+    sign = 1.0 if want_max else -1.0
+    lo, hi = bound_fn(rects, aux)
+    b = hi if want_max else -lo
+    cx = 0.5 * (rects[:, 0] + rects[:, 1])
+    cy = 0.5 * (rects[:, 2] + rects[:, 3])
+    best = float(np.max(sign * value_fn(cx, cy)))
+    closed = -math.inf
+    for _ in range(_MAX_ROUNDS):
+        open_ = b > best + tol
+        if np.any(~open_):
+            closed = max(closed, float(b[~open_].max()))
+        rects, aux, b = rects[open_], (aux[open_] if aux is not None else None), b[open_]
+        if len(rects) == 0 or 4 * len(rects) > _MAX_OPEN:
+            break
+        xm = 0.5 * (rects[:, 0] + rects[:, 1])
+        ym = 0.5 * (rects[:, 2] + rects[:, 3])
+        kids = np.concatenate([
+            np.column_stack([rects[:, 0], xm, rects[:, 2], ym]),
+            np.column_stack([xm, rects[:, 1], rects[:, 2], ym]),
+            np.column_stack([rects[:, 0], xm, ym, rects[:, 3]]),
+            np.column_stack([xm, rects[:, 1], ym, rects[:, 3]])])
+        aux = np.concatenate([aux] * 4) if aux is not None else None
+        lo, hi = bound_fn(kids, aux)
+        b = hi if want_max else -lo
+        rects = kids
+        cx = 0.5 * (rects[:, 0] + rects[:, 1])
+        cy = 0.5 * (rects[:, 2] + rects[:, 3])
+        best = max(best, float(np.max(sign * value_fn(cx, cy))))
+    out = max(closed, float(b.max()) if len(b) else -math.inf, best)
+    return sign * out
+
+
+def _check_rect(x0, x1, y0, y1):
+    x0, x1, y0, y1 = (float(v) for v in (x0, x1, y0, y1))
+    if not all(math.isfinite(v) for v in (x0, x1, y0, y1)):
+        raise ValueError(f"the rectangle must be finite, got {(x0, x1, y0, y1)}")
+    if x1 < x0 or y1 < y0:
+        raise ValueError(f"the rectangle must have x0 <= x1 and y0 <= y1, got {(x0, x1, y0, y1)}")
+    return x0, x1, y0, y1
+
+
+def peak_height_range(base, peaks, x0, x1, y0, y1, tol_m: float = 0.5) -> tuple[float, float]:
+    """Rigorous (lo, hi) of the peak model on [x0, x1] x [y0, y1] (branch and bound to ``tol_m``)."""
+    x0, x1, y0, y1 = _check_rect(x0, x1, y0, y1)
+    peaks = np.asarray(peaks, dtype=float).reshape(-1, 5)
+
+    def bound_fn(r, _aux):
+        return peak_rect_bounds(base, peaks, r[:, 0], r[:, 1], r[:, 2], r[:, 3])
+
+    def value_fn(x, y):
+        h = np.full(np.shape(x), float(base))
+        for px, py, ph, sx, sy in peaks:
+            h = h + ph * np.exp(-(((x - px) / sx) ** 2) - ((y - py) / sy) ** 2)
+        return h
+
+    r = np.array([[x0, x1, y0, y1]])
+    tol = max(float(tol_m), 0.0)
+    return (_branch_and_bound(r, None, bound_fn, value_fn, tol, False),
+            _branch_and_bound(r, None, bound_fn, value_fn, tol, True))
+
+
+# -- the raster (bicubic spline) ---------------------------------------------------------------------
+_BIN = np.array([[math.comb(k, j) for k in range(4)] for j in range(4)], dtype=float)  # _BIN[j, k] = C(k, j)
+_TO_BERN = np.array([[1.0, 0.0, 0.0, 0.0],
+                     [1.0, 1.0 / 3.0, 0.0, 0.0],
+                     [1.0, 2.0 / 3.0, 1.0 / 3.0, 0.0],
+                     [1.0, 1.0, 1.0, 1.0]])
+
+
+def _reparam(a, l):
+    """(R, 4, 4) matrices M with sum_k P_k (a + l s)^k = sum_j (M @ P)_j s^j: M[j, k] = C(k, j) a^(k-j) l^j."""
+    a = np.asarray(a, dtype=float)[:, None, None]
+    l = np.asarray(l, dtype=float)[:, None, None]
+    j = np.arange(4)[None, :, None]
+    k = np.arange(4)[None, None, :]
+    pw = np.where(k >= j, a ** np.maximum(k - j, 0), 0.0)
+    return _BIN[None] * pw * l ** j
+
+
+def raster_piece_bounds(terrain, ci, cj, u0, u1, v0, v1):
+    """(lo, hi) of the surface on pieces of spline cells (ci, cj): local coordinates [u0, u1] x [v0, v1]
+    inside [0, 1]^2 (arrays). Bernstein bounds of the bicubic restricted to each piece, plus the
+    rounding allowance, clipped at 0 with the sea surface."""
+    from .raster import spline_cells
+
+    d = terrain.data
+    ci = np.asarray(ci, dtype=np.int64)
+    cj = np.asarray(cj, dtype=np.int64)
+    P = spline_cells(d, ci, cj)  # (R, 4, 4): h = sum P[a, b] u^a v^b
+    Mx = _reparam(u0, np.asarray(u1) - np.asarray(u0))
+    My = _reparam(v0, np.asarray(v1) - np.asarray(v0))
+    T = np.einsum("rja,rab,rkb->rjk", Mx, P, My, optimize=True)
+    B = np.einsum("ia,rab,jb->rij", _TO_BERN, T, _TO_BERN, optimize=True)
+    e = _RASTER_ROUND * (np.abs(P).sum(axis=(1, 2)) + np.abs(T).sum(axis=(1, 2)) + 1.0)
+    lo = B.min(axis=(1, 2)) - e
+    hi = B.max(axis=(1, 2)) + e
+    if d.sea:
+        lo = np.maximum(lo, 0.0)
+        hi = np.maximum(hi, 0.0)
+    return lo, hi
+
+
+def _raster_pieces(terrain, x0, x1, y0, y1):
+    """The pieces (rect in world metres (R, 4), cell indices (R, 2)) of a rectangle, clamped to the posts."""
+    d = terrain.data
+    cx, cy = np.asarray(d.cx), np.asarray(d.cy)
+    x0, x1 = np.clip([x0, x1], cx[0], cx[-1])
+    y0, y1 = np.clip([y0, y1], cy[0], cy[-1])
+    ia = int(np.clip(np.searchsorted(cx, x0, side="right") - 1, 0, len(cx) - 2))
+    ib = int(np.clip(np.searchsorted(cx, x1, side="left") - 1, ia, len(cx) - 2))
+    ja = int(np.clip(np.searchsorted(cy, y0, side="right") - 1, 0, len(cy) - 2))
+    jb = int(np.clip(np.searchsorted(cy, y1, side="left") - 1, ja, len(cy) - 2))
+    I, J = np.meshgrid(np.arange(ia, ib + 1), np.arange(ja, jb + 1), indexing="ij")
+    I, J = I.ravel(), J.ravel()
+    rx0 = np.maximum(cx[I], x0)
+    rx1 = np.maximum(np.minimum(cx[I + 1], x1), rx0)
+    ry0 = np.maximum(cy[J], y0)
+    ry1 = np.maximum(np.minimum(cy[J + 1], y1), ry0)
+    return np.column_stack([rx0, rx1, ry0, ry1]), np.column_stack([I, J])
+
+
+def _raster_rect_bounds(terrain, rects, cells):
+    d = terrain.data
+    cx, cy = np.asarray(d.cx), np.asarray(d.cy)
+    I, J = cells[:, 0], cells[:, 1]
+    wx = cx[I + 1] - cx[I]
+    wy = cy[J + 1] - cy[J]
+    u0 = np.clip((rects[:, 0] - cx[I]) / wx, 0.0, 1.0)
+    u1 = np.clip((rects[:, 1] - cx[I]) / wx, u0, 1.0)
+    v0 = np.clip((rects[:, 2] - cy[J]) / wy, 0.0, 1.0)
+    v1 = np.clip((rects[:, 3] - cy[J]) / wy, v0, 1.0)
+    return raster_piece_bounds(terrain, I, J, u0, u1, v0, v1)
+
+
+def raster_height_range(terrain, x0, x1, y0, y1, tol_m: float = 0.5) -> tuple[float, float]:
+    """Rigorous (lo, hi) of a raster terrain on [x0, x1] x [y0, y1]: Bernstein bounds of the spline patches
+    it overlaps (restricted to the rectangle), tightened by branch and bound to ``tol_m``."""
+    x0, x1, y0, y1 = _check_rect(x0, x1, y0, y1)
+    rects, cells = _raster_pieces(terrain, x0, x1, y0, y1)
+
+    def bound_fn(r, aux):
+        return _raster_rect_bounds(terrain, r, aux)
+
+    def value_fn(x, y):
+        return terrain.height(x, y)
+
+    tol = max(float(tol_m), 0.0)
+    return (_branch_and_bound(rects, cells, bound_fn, value_fn, tol, False),
+            _branch_and_bound(rects, cells, bound_fn, value_fn, tol, True))
+
+
+def raster_subbox_bounds(terrain, sub: int = 2):
+    """(x edges, y edges, lo, hi): the spline cells split ``sub`` x ``sub``, with the Bernstein bounds of
+    each sub-box (the natural bound grid of a raster)."""
+    d = terrain.data
+    cx, cy = np.asarray(d.cx), np.asarray(d.cy)
+    sub = max(int(sub), 1)
+    frac = np.arange(sub) / sub
+    xe = np.concatenate([(cx[:-1, None] + np.diff(cx)[:, None] * frac[None, :]).ravel(), cx[-1:]])
+    ye = np.concatenate([(cy[:-1, None] + np.diff(cy)[:, None] * frac[None, :]).ravel(), cy[-1:]])
+    nx, ny = len(xe) - 1, len(ye) - 1
+    lo = np.empty((nx, ny))
+    hi = np.empty((nx, ny))
+    jy = np.arange(ny)
+    CJ = jy // sub
+    V0 = (jy % sub) / sub
+    for i0 in range(0, nx, 64):
+        ix = np.arange(i0, min(nx, i0 + 64))
+        CI = ix // sub
+        U0 = (ix % sub) / sub
+        I, J = np.meshgrid(CI, CJ, indexing="ij")
+        Ua, Va = np.meshgrid(U0, V0, indexing="ij")
+        l, h = raster_piece_bounds(terrain, I.ravel(), J.ravel(), Ua.ravel(), Ua.ravel() + 1.0 / sub,
+                                   Va.ravel(), Va.ravel() + 1.0 / sub)
+        lo[ix] = l.reshape(len(ix), ny)
+        hi[ix] = h.reshape(len(ix), ny)
+    return xe, ye, lo, hi
+
+
+def raster_cell_bounds(terrain, xe, ye):
+    """(lo, hi) tables of a raster on the cells of any grid: per cell, the extremes of the Bernstein
+    bounds of the spline sub-boxes it meets (cells outside the posts meet the border ones)."""
+    sx, sy, slo, shi = raster_subbox_bounds(terrain, 2)
+    g = BoundGrid(sx, sy, slo, shi)
+    xe = np.asarray(xe, dtype=float)
+    ye = np.asarray(ye, dtype=float)
+    lo = np.empty((len(xe) - 1, len(ye) - 1))
+    hi = np.empty_like(lo)
+    for i in range(len(xe) - 1):
+        for j in range(len(ye) - 1):
+            lo[i, j], hi[i, j] = g.range(xe[i], xe[i + 1], ye[j], ye[j + 1])
+    return lo, hi
+
+
+# -- range queries on a table of cell bounds ---------------------------------------------------------
+class BoundGrid:
+    """Cell edges ``xe``, ``ye`` and tables ``lo``, ``hi`` (rigorous bounds of h on each cell).
+
+    :meth:`range` bounds h on any rectangle by the extremes over the cells it meets (a point outside
+    the edges counts as the border cell: right for the raster's clamped extension; a peak grid must
+    cover every rectangle it is asked about, which :func:`bound_grid` arranges with its margin)."""
+
+    def __init__(self, xe, ye, lo, hi, covers=None):
+        self.xe = np.asarray(xe, dtype=float)
+        self.ye = np.asarray(ye, dtype=float)
+        self.lo = np.asarray(lo, dtype=float)
+        self.hi = np.asarray(hi, dtype=float)
+        #: (x0, x1, y0, y1) the tables are valid for (None: everywhere, clamped)
+        self.covers = covers
+
+    def index_range(self, x0, x1, y0, y1):
+        nx, ny = len(self.xe) - 1, len(self.ye) - 1
+        if self.covers is not None:
+            c = self.covers
+            if x0 < c[0] - 1e-9 or x1 > c[1] + 1e-9 or y0 < c[2] - 1e-9 or y1 > c[3] + 1e-9:
+                raise ValueError(f"rectangle {(x0, x1, y0, y1)} outside the bound grid {c}")
+        ia = min(max(int(np.searchsorted(self.xe, x0, side="right")) - 1, 0), nx - 1)
+        ib = min(max(int(np.searchsorted(self.xe, x1, side="left")) - 1, ia), nx - 1)
+        ja = min(max(int(np.searchsorted(self.ye, y0, side="right")) - 1, 0), ny - 1)
+        jb = min(max(int(np.searchsorted(self.ye, y1, side="left")) - 1, ja), ny - 1)
+        return ia, ib, ja, jb
+
+    def range(self, x0, x1, y0, y1) -> tuple[float, float]:
+        ia, ib, ja, jb = self.index_range(x0, x1, y0, y1)
+        return float(self.lo[ia:ib + 1, ja:jb + 1].min()), float(self.hi[ia:ib + 1, ja:jb + 1].max())
+
+    def hi_max(self, x0, x1, y0, y1) -> float:
+        ia, ib, ja, jb = self.index_range(x0, x1, y0, y1)
+        return float(self.hi[ia:ib + 1, ja:jb + 1].max())
+
+    def lo_min(self, x0, x1, y0, y1) -> float:
+        ia, ib, ja, jb = self.index_range(x0, x1, y0, y1)
+        return float(self.lo[ia:ib + 1, ja:jb + 1].min())
+
+
+def bound_grid(terrain, x0, x1, y0, y1, cell_m: float | None = None) -> BoundGrid:
+    """A :class:`BoundGrid` of ``terrain`` over [x0, x1] x [y0, y1]: the raster's spline cells split into
+    sub-boxes of about ``cell_m`` (default 10 m; the border cells, twice as wide, into sub-boxes twice
+    as wide), or for the peak model (and any other kind, by its :meth:`cell_bounds`) a regular grid of
+    ``cell_m`` (default: the kind's feature size / 40, at most 10 m)."""
+    if getattr(terrain, "kind", None) == "raster":
+        # sub-boxes of at most ~cell_m (default 10 m), 2..8 per spline cell side
+        d = terrain.data
+        w = float(max(np.diff(np.asarray(d.cx)).max(), np.diff(np.asarray(d.cy)).max()))
+        sub = int(np.clip(math.ceil(w / 2.0 / (float(cell_m) if cell_m else 10.0)), 2, 8))
+        xe, ye, lo, hi = raster_subbox_bounds(terrain, sub)
+        return BoundGrid(xe, ye, lo, hi)
+    cell = float(cell_m) if cell_m else min(10.0, max(1.0, float(terrain.feature_m) / 40.0))
+    nx = max(int(math.ceil((x1 - x0) / cell)), 1)
+    ny = max(int(math.ceil((y1 - y0) / cell)), 1)
+    xe = x0 + cell * np.arange(nx + 1)
+    ye = y0 + cell * np.arange(ny + 1)
+    xe[-1] = max(xe[-1], x1)
+    ye[-1] = max(ye[-1], y1)
+    if hasattr(terrain, "peaks"):
+        lo, hi = peak_cell_bounds(terrain.base_m, terrain.peaks, xe, ye)
+    else:  # any other kind: its own cell bounds (the interface's generic one: the slope bound)
+        lo, hi = terrain.cell_bounds(xe, ye)
+    return BoundGrid(xe, ye, lo, hi, covers=(float(xe[0]), float(xe[-1]), float(ye[0]), float(ye[-1])))

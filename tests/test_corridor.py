@@ -1,0 +1,182 @@
+"""Rigorous terrain bounds (acoplan.terrain.bounds) and the certified box corridor (acoplan.corridor)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import acoplan
+from acoplan.corridor import BoxCertifier, box_overlaps, corridor, free_space_boxes
+from acoplan.terrain import RasterTerrain
+
+
+def _dense(lo, hi, n=9):
+    g = [np.linspace(lo[a], hi[a], n) for a in range(3)]
+    X, Y, Z = np.meshgrid(*g, indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+
+
+@pytest.fixture(scope="module")
+def complex_sc():
+    return acoplan.Scenario.load("complex")
+
+
+def test_peak_height_range_contains_dense_samples_and_is_tight(complex_sc):
+    t = complex_sc.terrain
+    rng = np.random.default_rng(1)
+    gaps = []
+    for _ in range(25):
+        x0, y0 = rng.uniform(-100, 9800, 2)
+        w, h = rng.uniform(0.5, 2000, 2)
+        lo, hi = t.height_range(x0, x0 + w, y0, y0 + h)
+        H = t.height_grid(np.linspace(x0, x0 + w, 301), np.linspace(y0, y0 + h, 301))
+        assert lo <= H.min() and H.max() <= hi
+        gaps.append((hi - H.max(), H.min() - lo))
+    gaps = np.array(gaps)
+    # within the branch and bound's tolerance (0.5 m) plus the sampling's own error
+    assert np.median(gaps) < 1.0 and gaps.max() < 12.0
+
+
+def test_peak_cell_bounds_contain_samples(complex_sc):
+    t = complex_sc.terrain
+    xe = np.linspace(2000, 2200, 21)  # 10 m cells, as the corridor's bound grid
+    ye = np.linspace(2500, 2660, 17)
+    lo, hi = t.cell_bounds(xe, ye)
+    for i in range(0, 20, 3):
+        for j in range(0, 16, 3):
+            H = t.height_grid(np.linspace(xe[i], xe[i + 1], 25), np.linspace(ye[j], ye[j + 1], 25))
+            assert lo[i, j] <= H.min() and H.max() <= hi[i, j]
+            assert hi[i, j] - H.max() < 15.0  # a steep flank: the peaks' extremes lie apart
+
+
+@pytest.mark.parametrize("sea", [False, True])
+def test_raster_height_range_against_scipy(sea):
+    from scipy.interpolate import RectBivariateSpline
+
+    rng = np.random.default_rng(2)
+    z = np.cumsum(np.cumsum(rng.normal(0, 8, (18, 15)), axis=0), axis=1) - 20.0
+    t = RasterTerrain(z, 100.0, 50.0, 40.0, 50.0, sea_surface=sea)
+    ref = RectBivariateSpline(t.posts_x, t.posts_y, z, kx=3, ky=3, s=0)
+    gaps = []
+    for _ in range(30):
+        x0 = rng.uniform(0, 800)
+        y0 = rng.uniform(0, 800)
+        w, h = rng.uniform(0.1, 400, 2)
+        lo, hi = t.height_range(x0, x0 + w, y0, y0 + h)
+        xs = np.clip(np.linspace(x0, x0 + w, 120), t.posts_x[0], t.posts_x[-1])
+        ys = np.clip(np.linspace(y0, y0 + h, 120), t.posts_y[0], t.posts_y[-1])
+        H = ref(xs, ys)
+        if sea:
+            H = np.maximum(H, 0.0)
+        assert lo <= H.min() + 1e-9 and H.max() <= hi + 1e-9
+        gaps.append((hi - H.max(), H.min() - lo))
+    assert np.max(gaps) < 2.0
+
+
+def test_raster_cell_bounds_contain_samples():
+    rng = np.random.default_rng(3)
+    z = rng.normal(100, 30, (10, 10))
+    t = RasterTerrain(z, 0.0, 0.0, 30.0, 30.0)
+    xe = np.linspace(-20, 300, 9)
+    ye = np.linspace(10, 280, 7)
+    lo, hi = t.cell_bounds(xe, ye)
+    for i in range(8):
+        for j in range(6):
+            H = t.height_grid(np.linspace(xe[i], xe[i + 1], 30), np.linspace(ye[j], ye[j + 1], 30))
+            assert lo[i, j] <= H.min() and H.max() <= hi[i, j]
+
+
+def _assert_boxes_free(sc, lo, hi, agl=None):
+    t = sc.terrain
+    for a, b in zip(lo, hi):
+        assert np.all(a >= -1e-9) and np.all(b <= np.asarray(sc.size) + 1e-9) and np.all(b > a)
+        p = _dense(a, b)
+        d = t.clearance(p)  # the exact Euclidean clearance, independent of the bounds
+        assert d.min() >= sc.clearance_m, (a, b, d.min())
+        if agl is not None:
+            assert np.max(p[:, 2] - t.height(p[:, 0], p[:, 1])) <= agl
+
+
+@pytest.mark.parametrize("seed_kind", ["straight", "zigzag"])
+def test_corridor_boxes_free_chained_and_covering(complex_sc, seed_kind):
+    sc = complex_sc
+    if seed_kind == "straight":
+        seed = np.vstack([sc.start, sc.goal])  # through the terrain: the corridor goes over it
+    else:
+        seed = np.array([sc.start, [2000.0, 6000.0, 400.0], [6000.0, 4000.0, 100.0], sc.goal])
+    C = corridor(sc, seed)
+    assert C.n_boxes >= 2
+    _assert_boxes_free(sc, C.lo, C.hi)
+    assert C.contains(sc.start)[0] and C.contains(sc.goal)[0]
+    assert np.all(C.overlap_hi - C.overlap_lo >= 2.0 - 1e-9)  # consecutive boxes overlap in a solid box
+    # every point of the seed's ground track lies in the footprint of the box covering it
+    for (a, b), lo, hi in zip(C.covers, C.lo, C.hi):
+        xy = C.seed_m[a:b + 1, :2]
+        assert np.all(xy >= lo[:2] - 1e-6) and np.all(xy <= hi[:2] + 1e-6)
+    assert C.covers[0, 0] == 0 and C.covers[-1, 1] == len(C.seed_m) - 1
+    # the boxes grew: far larger than the initial runs
+    assert np.median(np.min((C.hi - C.lo)[:, :2], axis=1)) > 200.0
+
+
+def test_corridor_under_a_ceiling():
+    sc = acoplan.Scenario.load("simple")
+    sc = sc.replace(vehicle=dataclasses.replace(sc.vehicle, max_agl_m=600.0))
+    C = corridor(sc, np.vstack([sc.start, [1000.0, 8000.0, 300.0], sc.goal]))
+    _assert_boxes_free(sc, C.lo, C.hi, agl=600.0)
+
+
+def test_free_space_boxes_and_overlaps(complex_sc):
+    sc = complex_sc
+    cert = BoxCertifier(sc)
+    lo, hi, sb, gb = free_space_boxes(sc, cell_m=1000.0, levels=2, certifier=cert)
+    assert sb is not None and gb is not None
+    _assert_boxes_free(sc, lo, hi)
+    pairs = box_overlaps(lo, hi, min_thickness_m=1.0, min_face_m=10.0)
+    assert pairs
+    ext = np.minimum(hi[[i for i, _ in pairs]], hi[[j for _, j in pairs]]) - \
+        np.maximum(lo[[i for i, _ in pairs]], lo[[j for _, j in pairs]])
+    # never a corner or edge contact: at least two sides of every intersection have length
+    assert np.all(np.sort(ext, axis=1)[:, 1] >= 10.0 - 1e-9)
+
+
+def _assert_regions_free(sc, C, agl=None, n=12):
+    """Dense points of every region {A p <= b} (not just its bounding box): exact clearance, ceiling."""
+    t = sc.terrain
+    total = 0
+    for i in range(C.n_boxes):
+        A, b = C.halfspaces(i)
+        p = _dense(C.lo[i], C.hi[i], n)
+        p = p[np.all(p @ A.T <= b + 1e-9, axis=1)]
+        total += len(p)
+        if len(p) == 0:
+            continue
+        assert t.clearance(p).min() >= sc.clearance_m
+        if agl is not None:
+            assert np.max(p[:, 2] - t.height(p[:, 0], p[:, 1])) <= agl
+    assert total > 100 * C.n_boxes
+
+
+@pytest.mark.parametrize("name", ["complex", "jacksboro"])
+def test_sloped_corridor_regions_free_and_chained(name):
+    sc = acoplan.Scenario.load(name)
+    C = corridor(sc, np.vstack([sc.start, sc.goal]), run_m=100.0, shape="sloped")
+    assert C.floor_planes is not None and C.floor_planes.shape == (C.n_boxes, 3)
+    agl = getattr(sc.vehicle, "max_agl_m", None)
+    if agl is not None:
+        assert C.ceil_planes is not None
+    _assert_regions_free(sc, C, agl)
+    assert C.contains(sc.start)[0] and C.contains(sc.goal)[0]
+    # consecutive regions share a solid: the largest ball in both (an LP, scipy) has radius >= 0.5 m
+    from scipy.optimize import linprog
+
+    for k in range(C.n_boxes - 1):
+        A = np.vstack([C.halfspaces(k)[0], C.halfspaces(k + 1)[0]])
+        b = np.concatenate([C.halfspaces(k)[1], C.halfspaces(k + 1)[1]])
+        res = linprog([0, 0, 0, -1], A_ub=np.column_stack([A, np.linalg.norm(A, axis=1)]), b_ub=b,
+                      bounds=[(None, None)] * 3 + [(0, 50)], method="highs")
+        assert res.status == 0 and -res.fun >= 0.5, (k, res.fun)
+    # the sloped floors follow the terrain: far fewer regions than boxes under jacksboro's ceiling
+    if name == "jacksboro":
+        assert C.n_boxes < corridor(sc, np.vstack([sc.start, sc.goal]), run_m=100.0).n_boxes

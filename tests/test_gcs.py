@@ -1,0 +1,113 @@
+"""The GCS backend (trajopt.gcs): corridor GCS from a seed, the SCP polish, and the seed-free reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+import acoplan  # noqa: E402
+import trajopt  # noqa: E402
+from trajopt.gcs import reference  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def simple_sc():
+    return acoplan.Scenario.load("simple")
+
+
+def _inside(points, cor, tol=1e-3):
+    """Per point: inside some region {A p <= b} of the corridor the trajectory reports."""
+    p = np.asarray(points)
+    out = np.zeros(len(p), dtype=bool)
+    for A, b in zip(cor["A"], cor["b_m"]):
+        out |= np.all(p @ np.asarray(A).T <= np.asarray(b) + tol, axis=1)
+    return out
+
+
+def test_options_accept_gcs_and_validate():
+    assert trajopt.RefineOptions(backend="gcs").backend == "gcs"
+    with pytest.raises(ValueError, match="gcs_polish"):
+        trajopt.RefineOptions(backend="gcs", gcs_polish="sometimes")
+    with pytest.raises(ValueError, match="gcs_continuity"):
+        trajopt.RefineOptions(gcs_order=3, gcs_continuity=3)
+
+
+@pytest.mark.parametrize("shape", ["box", "sloped"])
+def test_gcs_curve_stays_in_the_certified_regions(simple_sc, shape):
+    sc = simple_sc
+    seed = np.array([sc.start, [1500.0, 7500.0, 200.0], sc.goal])
+    traj = trajopt.refine(sc, seed, options=trajopt.RefineOptions(backend="gcs", gcs_polish="never",
+                                                                  gcs_corridor=shape))
+    assert traj.backend == "gcs"
+    cor = traj.info["corridor"]
+    assert cor["shape"] == shape
+    # the samples are the GCS curve itself: every one inside a region of the corridor
+    assert _inside(traj.positions_m, cor).all()
+    # and so free: the independent check's certified clearance verdict
+    assert traj.check.path.collision_free
+    assert traj.metrics.min_clearance_m >= sc.clearance_m
+    g = traj.info["gcs"]
+    assert g["solver"] == "Clarabel" and "polish" not in g
+    assert g["meets_curvature"] == (traj.status != "infeasible_curvature")
+
+
+def test_gcs_refine_is_feasible_with_the_reported_polish(simple_sc):
+    sc = simple_sc
+    seed = np.vstack([sc.start, sc.goal])  # through three peaks
+    traj = trajopt.refine(sc, seed, options=trajopt.RefineOptions(backend="gcs"))
+    assert traj.feasible and traj.status == "success"
+    g = traj.info["gcs"]
+    assert g["n_boxes"] >= 2 and g["solve_time_s"] < 5.0
+    stages = [h["stage"] for h in traj.info["history"]]
+    assert stages[0] == "gcs"
+    if not g["meets_curvature"]:
+        assert "polish" in g and "scp_polish" in stages and "polish" in traj.message
+    else:
+        assert "polish" not in g
+
+
+def test_seed_free_reference_is_feasible(simple_sc):
+    traj = reference(simple_sc, time_budget_s=30)
+    assert traj.feasible, traj.message
+    assert traj.backend == "gcs" and traj.info["gcs"]["seed_free"]
+    assert traj.solve_time_s < 30.0
+    assert np.allclose(traj.positions_m[0], simple_sc.start) and np.allclose(traj.positions_m[-1], simple_sc.goal)
+
+
+def test_gcs_with_a_start_velocity_is_polished_and_meets_it(simple_sc):
+    sc = simple_sc
+    v0 = np.array([10.0, 10.0, 0.0])
+    traj = trajopt.refine(sc, np.vstack([sc.start, sc.goal]), options=trajopt.RefineOptions(backend="gcs"),
+                          start_velocity_mps=v0)
+    assert traj.feasible, traj.message
+    assert "polish" in traj.info["gcs"]
+    assert np.allclose(traj(0.0, 1), v0)
+
+
+def test_gcs_without_a_corridor_is_a_status_not_an_exception(simple_sc):
+    import dataclasses
+
+    # under a 260 m ceiling, boxes certified 100 m inside it cannot hold the start (200 m above ground)
+    sc = simple_sc.replace(vehicle=dataclasses.replace(simple_sc.vehicle, max_agl_m=260.0))
+    traj = trajopt.refine(sc, np.vstack([sc.start, sc.goal]),
+                          options=trajopt.RefineOptions(backend="gcs", gcs_box_margin_m=100.0))
+    assert not traj.feasible and traj.status == "solver_failed"
+    assert "no certified corridor" in traj.message
+
+
+def test_gcs_honours_the_limits_clearance(simple_sc):
+    sc = simple_sc
+    lim = trajopt.Limits.from_scenario(sc).replace(clearance_m=90.0)
+    traj = trajopt.refine(sc, np.vstack([sc.start, sc.goal]), limits=lim,
+                          options=trajopt.RefineOptions(backend="gcs", gcs_polish="never"))
+    # the corridor is certified for the limits' clearance, so the GCS curve keeps it
+    assert traj.check.path.collision_free and traj.metrics.min_clearance_m >= 90.0 - 1e-6
+
+
+def test_seed_free_reference_on_jacksboro_says_why_it_fails():
+    sc = acoplan.Scenario.load("jacksboro")
+    traj = reference(sc, time_budget_s=30)
+    assert not traj.feasible and traj.status == "solver_failed"
+    assert "do not connect" in traj.message or "no certified box" in traj.message
