@@ -370,6 +370,32 @@ class ClearanceModel:
         self._prm_no_ceiling[_P_CEIL] = np.inf
         self._cap = max(4 * self.reach_m, 1.0)
 
+    def with_ceiling(self, max_agl_m: float | None) -> "ClearanceModel":
+        """The same model (terrain, clearance, slope raster: shared, not rebuilt) under another
+        ceiling above ground (None: none)."""
+        import copy
+
+        if max_agl_m is not None and not (float(max_agl_m) >= 0.0 and math.isfinite(float(max_agl_m))):
+            raise ValueError(f"max_agl_m must be a finite non-negative number or None, got {max_agl_m!r}")
+        m = copy.copy(self)
+        m.max_agl_m = None if max_agl_m is None else float(max_agl_m)
+        m._prm = self._prm.copy()
+        m._prm[_P_CEIL] = np.inf if m.max_agl_m is None else m.max_agl_m
+        return m
+
+    def with_clearance(self, clearance_m: float) -> "ClearanceModel":
+        """The same model (terrain, ceiling, slope raster: shared, not rebuilt) demanding another
+        clearance. Sound for any clearance: the raster's slope bounds hold for every radius; its
+        radii were chosen for this model's clearance, so a far larger one only certifies slower."""
+        import copy
+
+        c = float(clearance_m)
+        if not (c >= 0.0 and math.isfinite(c)):
+            raise ValueError(f"clearance_m must be a finite non-negative number, got {clearance_m!r}")
+        m = copy.copy(self)
+        m.clearance_m = c
+        return m
+
     # -- point queries ------------------------------------------------------------
     def _args(self, ceiling: bool = True):
         """What the compiled kernels take after the terrain data: (prm, gloc, reach, cap)."""
@@ -654,18 +680,23 @@ def scenario_model(scenario, reach_m: float | None = None, clearance_m: float | 
     With the scenario's own clearance and ceiling it is its world's model (:func:`acoplan.world.world_for`)."""
     clr = scenario.clearance_m if clearance_m is None else float(clearance_m)
     ceiling = scenario.vehicle.max_agl_m if max_agl_m is _SAME else max_agl_m
-    if reach_m is None and clr == scenario.clearance_m and ceiling == scenario.vehicle.max_agl_m:
+    if reach_m is None and scenario.clearance_m <= clr <= scenario.clearance_m + 100.0:
+        # the world's model, or a view of it: a clearance a little above the scenario's (the checks of
+        # a curve near its samples) or another ceiling reuse its slope raster
         from .world import world_for  # (the world module builds on this one)
 
-        return world_for(scenario).model
-    key = (scenario.terrain.key, scenario.world.size_m, clr, reach_m, ceiling)
+        model = world_for(scenario).model
+        if clr != model.clearance_m:
+            model = model.with_clearance(clr)
+        return model if ceiling == model.max_agl_m else model.with_ceiling(ceiling)
+    key = (scenario.terrain.key, scenario.world.size_m, clr, reach_m)
     m = _MODEL_CACHE.get(key)
     if m is None:
         if len(_MODEL_CACHE) > 16:
             _MODEL_CACHE.clear()
-        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m, max_agl_m=ceiling)
+        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m)
         _MODEL_CACHE[key] = m
-    return m
+    return m if ceiling is None else m.with_ceiling(ceiling)
 
 
 class FclTerrain:

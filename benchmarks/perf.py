@@ -641,7 +641,7 @@ def worker_raster(name: str = "jacksboro") -> dict:
                             status=str(res.status), length_m=float(res.length_m))
     seed = acoplan.plan(world.problem(), "astar").path
     w = time.perf_counter()
-    spl = spline_path(sc, seed)
+    spl = spline_path(seed, scenario=sc)
     out["spline"] = dict(s=time.perf_counter() - w, collision_free=bool(spl.collision_free))
     w = time.perf_counter()
     traj = trajopt.refine(sc, seed)

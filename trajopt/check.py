@@ -254,7 +254,7 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, failures, wo
         low = lim.max_agl_m - extra
         ok = low >= 0.0
         if ok:
-            model = scenario_model(_with_ceiling(sc_lim, low))
+            model = scenario_model(sc_lim).with_ceiling(low)
             ok = bool(model.segments_under_ceiling(p[:-1], p[1:]).all())
         if not ok:
             failures.append(("infeasible_ceiling", f"ceiling of the flown curve: not certified {extra:g} m under "
