@@ -31,7 +31,7 @@ def run_main(capsys, *argv):
 # ------------------------------------------------------------------ the stored baselines
 @pytest.fixture(scope="module")
 def stored():
-    """``python -m benchmarks.regress`` (defaults: simple complex vs data/baselines), in-process.
+    """``python -m benchmarks.regress`` (defaults: simple complex jacksboro vs data/baselines), in-process.
 
     Returns the exit status, the printed output and every current result the
     check computed, so the other tests compare against them without re-running.
@@ -58,9 +58,10 @@ def test_stored_baselines_pass(stored):
     rc, out, results = stored
     print(out)
     assert rc == 0, out
-    assert set(results) == {"simple", "complex"}
+    # the paper's two worlds and the real-terrain one under its ceiling
+    assert set(results) == {"simple", "complex", "jacksboro"} == set(R.DEFAULT_SCENARIOS)
     assert "REGRESSED" not in out
-    assert "all 2 scenario(s) within tolerance" in out
+    assert f"all {len(R.DEFAULT_SCENARIOS)} scenario(s) within tolerance" in out
     for name, res in results.items():
         base = R.load_baseline(R.baseline_path(name))
         # the check re-ran exactly the baseline's config, covering every planner and stage
