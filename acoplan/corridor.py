@@ -430,24 +430,14 @@ class BoxCertifier:
 
 
 def _clean_resample(scenario, seed, spacing):
-    p = np.asarray(seed, dtype=float).reshape(-1, 3)
-    if len(p) == 0 or not np.isfinite(p).all():
-        raise ValueError("seed path must be a finite (N, 3) array")
-    start, goal = np.asarray(scenario.start, dtype=float), np.asarray(scenario.goal, dtype=float)
-    if np.linalg.norm(p[0] - start) > 1e-9:
-        p = np.vstack([start, p])
-    if np.linalg.norm(p[-1] - goal) > 1e-9:
-        p = np.vstack([p, goal])
-    p[0], p[-1] = start, goal
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    p = p[np.concatenate([[True], seg > 1e-9])]
-    if len(p) < 2:
-        raise ValueError("seed path has no length")
+    from .metrics import clean_seed
+
+    p = clean_seed(scenario, seed)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
     n = max(int(math.ceil(s[-1] / spacing)) + 1, 2)
     u = np.linspace(0.0, s[-1], n)
     q = np.column_stack([np.interp(u, s, p[:, a]) for a in range(3)])
-    q[0], q[-1] = start, goal
+    q[0], q[-1] = p[0], p[-1]  # exactly the start and the goal
     return np.clip(q, 0.0, np.asarray(scenario.size, dtype=float))
 
 

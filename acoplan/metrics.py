@@ -415,3 +415,24 @@ def geometry_metrics(path, curve_samples=None) -> PathMetrics:
         mean_curvature_per_m=kmean,
         n_points=int(len(p)),
     )
+
+
+def clean_seed(scenario, seed) -> np.ndarray:
+    """The seed as a polyline from exactly the start to exactly the goal, without repeated points (metres).
+
+    The start and goal are prepended / appended when the seed does not begin / end within 1e-9 m
+    of them. Raises ValueError for a seed that is not a finite (N, 3) array or has no length."""
+    p = np.asarray(seed, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 1 or not np.isfinite(p).all():
+        raise ValueError(f"seed path must be a finite (N, 3) array, got shape {p.shape}")
+    start, goal = np.asarray(scenario.start, dtype=float), np.asarray(scenario.goal, dtype=float)
+    if np.linalg.norm(p[0] - start) > 1e-9:
+        p = np.vstack([start, p])
+    if np.linalg.norm(p[-1] - goal) > 1e-9:
+        p = np.vstack([p, goal])
+    p[0], p[-1] = start, goal
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    p = p[np.concatenate([[True], seg > 1e-9])]
+    if len(p) < 2:
+        raise ValueError("seed path has no length (start == goal?)")
+    return p

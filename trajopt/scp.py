@@ -98,6 +98,8 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
+from acoplan.metrics import clean_seed  # (re-exported: the seed's anchoring is the core's)
+
 from .distance import make_distance
 from .limits import Limits, RefineOptions
 from .result import OptimizerOutcome
@@ -114,25 +116,6 @@ _OSQP_SOLVED, _OSQP_SOLVED_INACCURATE, _OSQP_MAX_ITER = 1, 2, 7
 
 #: kept for compatibility: the SCP's outcome is the backends' common :class:`OptimizerOutcome`
 SCPOutcome = OptimizerOutcome
-
-
-def clean_seed(scenario, seed) -> np.ndarray:
-    """The seed as a polyline from exactly the start to exactly the goal, without repeated points (metres)."""
-    p = np.asarray(seed, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 1 or not np.isfinite(p).all():
-        raise ValueError(f"seed path must be a finite (N, 3) array, got shape {p.shape}")
-    start, goal = scenario.start, scenario.goal
-    if np.linalg.norm(p[0] - start) > 1e-9:
-        p = np.vstack([start, p])
-    if np.linalg.norm(p[-1] - goal) > 1e-9:
-        p = np.vstack([p, goal])
-    p[0], p[-1] = start, goal
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    keep = np.concatenate([[True], seg > 1e-9])
-    p = p[keep]
-    if len(p) < 2:
-        raise ValueError("seed path has no length (start == goal?)")
-    return p
 
 
 def resample_polyline_n(scenario, p, n: int) -> np.ndarray:
