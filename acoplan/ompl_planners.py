@@ -335,6 +335,23 @@ def plan_ompl(problem, ompl_name: str, seed=None, *, registry_name: str | None =
     return res
 
 
+def _z_band(model, size, start, goal) -> tuple[float, float]:
+    """The heights where a valid state can be: a free point is at least the clearance above the
+    ground below it (the vertical gap bounds the distance from above) and, under a ceiling, at most
+    max_agl_m above it, so z lies in [min h + clearance, max h + max_agl_m] over the world's footprint
+    (rigorous height bounds). OMPL samples there: under a ceiling that band is a small part of the box."""
+    top = float(size[2])
+    try:
+        h_lo, h_hi = model.terrain.height_range(0.0, float(size[0]), 0.0, float(size[1]), tol_m=5.0)
+    except (NotImplementedError, ValueError):
+        return 0.0, top
+    lo = max(0.0, h_lo + model.clearance_m)
+    hi = top if model.max_agl_m is None else min(top, h_hi + model.max_agl_m)
+    lo = min(lo, float(start[2]), float(goal[2]))
+    hi = max(hi, float(start[2]), float(goal[2]))
+    return (lo, hi) if lo < hi else (0.0, top)
+
+
 def _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, segment_ok, time_s,
            max_iterations, simplify, simplify_s, planner_options, info, t0, graph_time) -> PlanResult:
     counts = [0, 0]  # state checks, motion checks
@@ -352,9 +369,11 @@ def _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, seg
 
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)
+    z_lo, z_hi = _z_band(model, size, start, goal)
+    info["z_band_m"] = [z_lo, z_hi]
     for i in range(3):
-        bounds.setLow(i, 0.0)
-        bounds.setHigh(i, float(size[i]) / u)
+        bounds.setLow(i, 0.0 if i < 2 else z_lo / u)
+        bounds.setHigh(i, float(size[i]) / u if i < 2 else z_hi / u)
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
     si.setStateValidityChecker(valid)
@@ -376,6 +395,14 @@ def _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, seg
     pdef.setOptimizationObjective(objective)
     planner = getattr(og, cls_name)(si)
     info["planner_options"] = _apply_planner_options(planner, planner_options)
+    if model.max_agl_m is not None and hasattr(planner, "setRange") and \
+            not any(k.lower() == "range" for k in info["planner_options"]):
+        # Under a ceiling the free space is a band (max_agl_m - clearance) thick that follows the
+        # relief: OMPL's default step (a fifth of the box's extent: 2 km here) almost never fits
+        # in it, so tree planners take steps of a few band thicknesses unless told otherwise.
+        step_m = 4.0 * max(model.max_agl_m - model.clearance_m, 1.0)
+        planner.setRange(step_m / u)
+        info["range_m"] = step_m
     planner.setProblemDefinition(pdef)
     planner.setup()
 

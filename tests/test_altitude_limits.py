@@ -104,6 +104,11 @@ def test_ompl_honours_the_ceiling():
     assert res.status == "success", res.message
     p = acoplan.metrics.resample_polyline(res.path, 1.0)
     assert np.max(p[:, 2] - sc.terrain.height(p[:, 0], p[:, 1])) <= 100.0 + 1e-9
+    # OMPL samples only where a valid state can be (flat ground at 0 but the 150 m pit: z in
+    # [-150 + 20, 0 + 100] clipped to the box), with steps a few band thicknesses long
+    lo, hi = res.info["z_band_m"]
+    assert lo == pytest.approx(0.0) and hi == pytest.approx(100.0, abs=0.5)
+    assert res.info["range_m"] == pytest.approx(4 * (100.0 - 20.0))
 
 
 def test_check_path_says_which_limit_failed():
