@@ -987,6 +987,11 @@ class Scenario:
 
         Raises one :class:`ScenarioError` listing every problem found.
         """
+        ceiling = self.vehicle.max_agl_m
+        if ceiling is not None and not (isinstance(ceiling, (int, float)) and math.isfinite(ceiling)
+                                        and ceiling >= self.clearance_m):
+            raise ScenarioError(f"{self.source}: vehicle.max_agl_m: the ceiling above ground ({ceiling!r} m) must be "
+                                f"a number not below mission.clearance_m ({self.clearance_m:g} m)")
         problems = [f"{self.source}: {key}: {msg}"
                     for key, pt in (("mission.start_m", self.start_m), ("mission.goal_m", self.goal_m))
                     for msg in self._point_problems(key, pt)]

@@ -210,3 +210,15 @@ def test_limits_refuse_a_ceiling_below_the_clearance():
     with pytest.raises(ValueError, match="max_climb_mps"):
         Limits(20.0, 4.0, 200.0, 50.0, max_climb_mps=-1.0)
     assert dataclasses.replace(Limits(20.0, 4.0, 200.0, 50.0), max_sink_mps=2).max_sink_mps == 2.0
+
+
+def test_a_replaced_vehicle_is_checked_too():
+    """Scenario.replace over a DEM or a user terrain keeps the loaded terrain and validates: the ceiling too."""
+    from acoplan.scenario import Vehicle
+
+    sc = Scenario.load("jacksboro")
+    with pytest.raises(ScenarioError, match="vehicle.max_agl_m"):
+        sc.replace(vehicle=Vehicle(max_agl_m=10.0))  # below the 50 m clearance
+    with pytest.raises(ScenarioError, match="mission.start_m"):
+        sc.replace(vehicle=Vehicle(max_agl_m=60.0))  # the start is 100 m above the ground
+    assert sc.replace(vehicle=Vehicle(max_agl_m=150.0)).vehicle.max_agl_m == 150.0
