@@ -209,22 +209,19 @@ class BoxCertifier:
         return hi[2] <= self.ceiling(lo[0], hi[0], lo[1], hi[1])
 
     # -- growth ----------------------------------------------------------------------------------------
-    def _side_room(self, lo, hi, axis: int, up: bool, cap: float) -> float:
-        """How far the side face (axis, up/down) can move out, at most ``cap``, keeping the floor
-        certificate of :meth:`floor` at the box's z0 (and the ceiling's at its z1): exact on the bound
-        grid, in one pass over the cells the move brings nearer (no bisection needed).
+    def _face_cells(self, lo, hi, axis: int, up: bool, cap: float):
+        """The cells a move of one side face (by at most ``cap``) can bring within c of the box, laid out
+        (along the axis, across): their bounds H, L, cell corners, gap beyond the face and distance
+        across; None when the face cannot move (the world's edge)."""
+        from types import SimpleNamespace
 
-        A cell beyond the face at gap g (along the axis) and distance e across it (0 when it faces the
-        footprint) ends at horizontal distance hypot(max(g - t, 0), e) after a move t. With
-        s = z0 - margin - hi, it needs that distance >= d_crit = sqrt(c^2 - s^2) (c when s <= 0,
-        nothing when s >= c): t <= g - sqrt(d_crit^2 - e^2) when e < d_crit."""
         g = self.grid
         c = self.c
         room = min(cap, self.size[axis] - hi[axis]) if up else min(cap, lo[axis])
         if room <= 0.0:
-            return 0.0
+            return None
         other = 1 - axis
-        # the cells the move can bring within c: beyond the face, up to room + c out, c across
+        # beyond the face, up to room + c out, c across
         if up:
             a, b = hi[axis], min(hi[axis] + room + c, (g.xe if axis == 0 else g.ye)[-1])
         else:
@@ -235,19 +232,40 @@ class BoxCertifier:
             ia, ib, ja, jb = g.index_range(a, b, o0, o1)
             H = g.hi[ia:ib + 1, ja:jb + 1]
             L = g.lo[ia:ib + 1, ja:jb + 1]
+            xa, xb = g.xe[ia:ib + 1][:, None], g.xe[ia + 1:ib + 2][:, None]
+            ya, yb = g.ye[ja:jb + 1][None, :], g.ye[ja + 1:jb + 2][None, :]
             ea, eb = g.xe[ia:ib + 1], g.xe[ia + 1:ib + 2]
             fa, fb = g.ye[ja:jb + 1], g.ye[ja + 1:jb + 2]
         else:
             ja, jb, ia, ib = g.index_range(o0, o1, a, b)
             H = g.hi[ja:jb + 1, ia:ib + 1].T
             L = g.lo[ja:jb + 1, ia:ib + 1].T
+            # (along y, across x): the cell corners transposed likewise
+            xa, xb = g.xe[ja:jb + 1][None, :], g.xe[ja + 1:jb + 2][None, :]
+            ya, yb = g.ye[ia:ib + 1][:, None], g.ye[ia + 1:ib + 2][:, None]
             ea, eb = g.ye[ia:ib + 1], g.ye[ia + 1:ib + 2]
             fa, fb = g.xe[ja:jb + 1], g.xe[ja + 1:jb + 2]
         self.queries += 1
-        # H, L: (along the axis, across); gap of each cell beyond the face, distance across
         gap = (ea - hi[axis]) if up else (lo[axis] - eb)
         e = np.maximum(np.maximum(lo[other] - fb, fa - hi[other]), 0.0)
-        beyond = gap >= 0.0  # a cell straddling the face is already at its final distance along the axis
+        # a cell straddling the face is already at its final distance along the axis
+        return SimpleNamespace(room=room, other=other, H=H, L=L, gap=gap, e=e, beyond=gap >= 0.0, fa=fa, fb=fb,
+                               xa=xa, xb=xb, ya=ya, yb=yb)
+
+    def _side_room(self, lo, hi, axis: int, up: bool, cap: float) -> float:
+        """How far the side face (axis, up/down) can move out, at most ``cap``, keeping the floor
+        certificate of :meth:`floor` at the box's z0 (and the ceiling's at its z1): exact on the bound
+        grid, in one pass over the cells the move brings nearer (no bisection needed).
+
+        A cell beyond the face at gap g (along the axis) and distance e across it (0 when it faces the
+        footprint) ends at horizontal distance hypot(max(g - t, 0), e) after a move t. With
+        s = z0 - margin - hi, it needs that distance >= d_crit = sqrt(c^2 - s^2) (c when s <= 0,
+        nothing when s >= c): t <= g - sqrt(d_crit^2 - e^2) when e < d_crit."""
+        w = self._face_cells(lo, hi, axis, up, cap)
+        if w is None:
+            return 0.0
+        c = self.c
+        room, other, H, L, gap, e, beyond, fa, fb = (w.room, w.other, w.H, w.L, w.gap, w.e, w.beyond, w.fa, w.fb)
         s_ = lo[2] - self.margin - H
         dcrit2 = np.where(s_ <= 0.0, c * c, np.maximum(c * c - s_ * s_, 0.0))
         e2 = (e * e)[None, :]
@@ -268,34 +286,7 @@ class BoxCertifier:
     def grow(self, lo, hi, step_m: float = 250.0, max_rounds: int = 200, min_move_m: float = 0.5,
              max_side_m: float | None = None):
         """Grow a certified box face by face (see the module docstring); returns (lo, hi), still certified."""
-        lo = np.array(lo, dtype=float)
-        hi = np.array(hi, dtype=float)
-        # a face that stopped short of its step is blocked for good: the other faces' moves only add
-        # cells to its certificate (z0 is fixed), so it is not asked again
-        done = set()
-        for _ in range(max_rounds):
-            moved = False
-            for axis in (0, 1):
-                for up in (False, True):
-                    if (axis, up) in done:
-                        continue
-                    cap = step_m
-                    if max_side_m is not None:
-                        cap = min(cap, max_side_m - (hi[axis] - lo[axis]))
-                    if cap <= min_move_m:
-                        done.add((axis, up))
-                        continue
-                    t = self._side_room(lo, hi, axis, up, cap)
-                    if t < cap:
-                        done.add((axis, up))
-                    if t > min_move_m:
-                        if up:
-                            hi[axis] += t
-                        else:
-                            lo[axis] -= t
-                        moved = True
-            if not moved:
-                break
+        lo, hi = self._grow_faces(lo, hi, self._side_room, step_m, max_rounds, min_move_m, max_side_m)
         # the bottom to the floor of the final footprint, the top to the ceiling
         fl = self.floor(lo[0], hi[0], lo[1], hi[1])
         lo[2] = min(lo[2], max(fl, 0.0))
@@ -337,40 +328,13 @@ class BoxCertifier:
 
     def _side_room_plane(self, lo, hi, axis: int, up: bool, cap: float, plane) -> float:
         """:meth:`_side_room` for a region with the sloped floor / ceiling ``plane = (a, b, d, e)``."""
-        g = self.grid
+        w = self._face_cells(lo, hi, axis, up, cap)
+        if w is None:
+            return 0.0
         c = self.c
         a_, b_, d_, e_ = plane
-        room = min(cap, self.size[axis] - hi[axis]) if up else min(cap, lo[axis])
-        if room <= 0.0:
-            return 0.0
-        other = 1 - axis
-        if up:
-            a, b = hi[axis], min(hi[axis] + room + c, (g.xe if axis == 0 else g.ye)[-1])
-        else:
-            a, b = max(lo[axis] - room - c, (g.xe if axis == 0 else g.ye)[0]), lo[axis]
-        o0 = max(lo[other] - c, (g.ye if axis == 0 else g.xe)[0])
-        o1 = min(hi[other] + c, (g.ye if axis == 0 else g.xe)[-1])
-        if axis == 0:
-            ia, ib, ja, jb = g.index_range(a, b, o0, o1)
-            H = g.hi[ia:ib + 1, ja:jb + 1]
-            L = g.lo[ia:ib + 1, ja:jb + 1]
-            xa, xb = g.xe[ia:ib + 1][:, None], g.xe[ia + 1:ib + 2][:, None]
-            ya, yb = g.ye[ja:jb + 1][None, :], g.ye[ja + 1:jb + 2][None, :]
-            ea, eb = g.xe[ia:ib + 1], g.xe[ia + 1:ib + 2]
-            fa, fb = g.ye[ja:jb + 1], g.ye[ja + 1:jb + 2]
-        else:
-            ja, jb, ia, ib = g.index_range(o0, o1, a, b)
-            H = g.hi[ja:jb + 1, ia:ib + 1].T
-            L = g.lo[ja:jb + 1, ia:ib + 1].T
-            # (along y, across x): the cell corners transposed likewise
-            xa, xb = g.xe[ja:jb + 1][None, :], g.xe[ja + 1:jb + 2][None, :]
-            ya, yb = g.ye[ia:ib + 1][:, None], g.ye[ia + 1:ib + 2][:, None]
-            ea, eb = g.ye[ia:ib + 1], g.ye[ia + 1:ib + 2]
-            fa, fb = g.xe[ja:jb + 1], g.xe[ja + 1:jb + 2]
-        self.queries += 1
-        gap = (ea - hi[axis]) if up else (lo[axis] - eb)
-        e = np.maximum(np.maximum(lo[other] - fb, fa - hi[other]), 0.0)
-        beyond = gap >= 0.0
+        room, other, H, L, gap, e, beyond, fa, fb = (w.room, w.other, w.H, w.L, w.gap, w.e, w.beyond, w.fa, w.fb)
+        xa, xb, ya, yb = w.xa, w.xb, w.ya, w.yb
         pmin = a_ * np.where(a_ >= 0, xa, xb) + b_ * np.where(b_ >= 0, ya, yb)
         bad = H - pmin > d_ - c * math.sqrt(1.0 + a_ * a_ + b_ * b_) - self.margin
         e2 = (e * e)[None, :]
@@ -390,8 +354,18 @@ class BoxCertifier:
     def grow_plane(self, lo, hi, plane, step_m: float = 250.0, max_rounds: int = 200, min_move_m: float = 0.5,
                    max_side_m: float | None = None):
         """:meth:`grow` for a region with a sloped floor / ceiling (``plane = (a, b, d, e)``, fixed)."""
+        def room(lo_, hi_, axis, up, cap):
+            return self._side_room_plane(lo_, hi_, axis, up, cap, plane)
+
+        return self._grow_faces(lo, hi, room, step_m, max_rounds, min_move_m, max_side_m)
+
+    @staticmethod
+    def _grow_faces(lo, hi, room, step_m, max_rounds, min_move_m, max_side_m):
+        """The side faces moved out in rounds, each by ``room(lo, hi, axis, up, cap)`` (at most a step)."""
         lo = np.array(lo, dtype=float)
         hi = np.array(hi, dtype=float)
+        # a face that stopped short of its step is blocked for good: the other faces' moves only add
+        # cells to its certificate (the floor is fixed), so it is not asked again
         done = set()
         for _ in range(max_rounds):
             moved = False
@@ -403,7 +377,7 @@ class BoxCertifier:
                     if cap <= min_move_m:
                         done.add((axis, up))
                         continue
-                    t = self._side_room_plane(lo, hi, axis, up, cap, plane)
+                    t = room(lo, hi, axis, up, cap)
                     if t < cap:
                         done.add((axis, up))
                     if t > min_move_m:

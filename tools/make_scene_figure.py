@@ -2,7 +2,7 @@
 with its A* path (seed 0) and the refined trajectory, as headless Chromium renders it.
 
     python tools/make_scene_figure.py                 # docs/figures/scene_jacksboro.png
-    python tools/make_scene_figure.py --scenario simple --out /tmp/simple.png --html /tmp/simple.html
+    python tools/make_scene_figure.py --scenario simple --out results/simple.png --html results/simple.html
 
 A* is deterministic and the refinement too, so a rerun gives the same scene
 (the PNG may differ in a few anti-aliased pixels between Chromium versions).

@@ -3,7 +3,7 @@
 ::
 
     python -m trajopt.mission SCENARIO.toml --out DIR [--planner astar] [--seed 0] [--tolerance-m 10]
-    acoplan-mission jacksboro --out /tmp/m1          # a bundled name works too
+    acoplan-mission jacksboro --out results/mission          # a bundled name works too
 
 Writes into DIR (created if missing):
 
