@@ -355,8 +355,11 @@ PROPOSED_HEADING = dataclasses.replace(PROPOSED, name="aco-proposed-heading", th
 PROPOSED_RANGES = dataclasses.replace(PROPOSED, name="aco-proposed-ranges", schedule="ranges")
 #: the strongest colony of the paper's parts plus the ACS / MMAS rules, chosen by benchmarks.study_aco
 #: on generated worlds (docs/aco.md has the study)
-BEST = dataclasses.replace(PROPOSED, name="aco-best", theta_mode="heading", q0=0.9, deposit_rule="iteration-best",
-                           tube_radius=5)
+#: (the selection drops Eq.13's evaporation and Eq.10's local update, keeps Eq.2-9 with the heading theta and
+#: the prose direction of the schedules, and adds ACS's q0 and best-so-far deposit and the tube step)
+BEST = dataclasses.replace(PROPOSED, name="aco-best", schedule="prose", theta_mode="heading",
+                           normal_evaporation=False, local_update=False, q0=0.9, deposit_rule="best-so-far",
+                           tube_radius=10)
 #: the readings beside them (docs/aco.md)
 READINGS = {c.name: c for c in (PROPOSED_HEADING, PROPOSED_RANGES, BEST)}
 #: every registered ACO planner's default config, by planner name

@@ -21,15 +21,17 @@ colony can do):
    change is compared with its base by a paired Wilcoxon signed-rank test
    (``scipy.stats.wilcoxon``, two-sided, pairs = seeds).
 2. **Selection of aco-best** on generated worlds only (:func:`generate_world`,
-   never simple or complex): forward selection from aco-proposed. Each round
-   tries every option not yet taken (one per group: theta reading, schedule,
-   evaporation, local update, q0, deposit rule, tau bounds, tube radius), and
-   keeps the one with the lowest mean length ratio (ties: the option listed
-   first in :data:`OPTION_GROUPS`) if it beats the current
-   colony by a one-sided paired Wilcoxon test at p < 0.05 and its CPU time
-   stays within 2x aco-proposed's (:func:`paired_time_ratio`); it stops when
-   no option does. The time limit makes the choice machine-dependent where an
-   option's cost is near it (a tube of radius 5 costs ~1.5-1.9x without q0).
+   never simple or complex), :func:`select_best`: forward selection of the
+   colony's rules from aco-proposed (each round tries every option not yet
+   taken, one per group: theta reading, schedule, evaporation, local update,
+   q0, deposit rule, tau bounds, and keeps the one with the lowest mean
+   length ratio, ties to the option listed first in :data:`OPTION_GROUPS`, if
+   it beats the current colony by a one-sided paired Wilcoxon test at
+   p < 0.05 and its CPU time stays within 2x aco-proposed's,
+   :func:`paired_time_ratio`; it stops when no option does), then the tube
+   radius on top of that colony by the same two conditions, then the rules
+   again. The time limit makes the choice machine-dependent where an
+   option's cost is near it.
 3. **Report** of aco-best and the named configurations on the named scenarios
    and on held-out generated worlds (other seeds of the generator, not used in
    the selection).
@@ -66,7 +68,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-__all__ = ["generate_world", "generated_worlds", "OPTION_GROUPS", "forward_selection", "paired_test", "main"]
+__all__ = ["generate_world", "generated_worlds", "OPTION_GROUPS", "RULE_GROUPS", "select_best", "forward_selection",
+           "paired_test", "main"]
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLD_M = (10000.0, 10000.0, 2000.0)
@@ -341,23 +344,85 @@ def paired_time_ratio(worlds, cfg, ref_cfg, seeds=(0,), repeats: int = 1) -> flo
     return float(np.median(out))
 
 
-def forward_selection(runner, worlds, seeds, log=print, p_max: float = 0.05, max_time_ratio: float = 2.0):
-    """Forward selection of options (:data:`OPTION_GROUPS`) from aco-proposed on ``worlds``: (config, steps)."""
+#: the groups of the colony's rules (stage 1 and 3 of :func:`select_best`); the tube is chosen on top of them
+RULE_GROUPS = tuple(g for g in OPTION_GROUPS if g != "tube")
+
+
+def select_best(runner, worlds, seeds, log=print, p_max: float = 0.05, max_time_ratio: float = 2.0):
+    """The choice of aco-best on ``worlds``: (config, steps).
+
+    1. forward selection of the colony's rules (:data:`RULE_GROUPS`) from aco-proposed;
+    2. the tube radius on top of that colony: the lowest mean ratio among the radii that beat it
+       (one-sided paired Wilcoxon, p < p_max) within the time limit (ties: the smaller radius);
+    3. forward selection of the rules again from there (a rule may pay off only with the tube).
+
+    The local improvement step is chosen last because its cost depends on the colony under it: the DP
+    reuses its result while the iteration's best ant repeats, so on a colony that has not converged a
+    radius costs several times what it costs on one that has, and costing it there (as a single
+    forward selection over every group does in its first round) rules out radii the final colony
+    affords. Every step's limit is the time of the candidate colony against aco-proposed's.
+    """
+    cur, steps = forward_selection(runner, worlds, seeds, log, p_max, max_time_ratio, groups=RULE_GROUPS)
+    base_recs = runner.many(worlds, cur, seeds)
+    base_mean = _summary(base_recs)["mean"]
+    from acoplan import aco
+
+    rnd = steps[-1]["round"]
+    cands = []
+    for order, (label, changes) in enumerate(OPTION_GROUPS["tube"].items()):
+        cfg = dataclasses.replace(cur, **changes)
+        recs = runner.many(worlds, cfg, seeds)
+        s = _summary(recs)
+        p = paired_test([x["ratio"] for x in recs], [x["ratio"] for x in base_recs], "less")
+        better = p < p_max and s["mean"] < base_mean
+        tr = paired_time_ratio(worlds[:5], cfg, aco.PROPOSED, seeds[:1]) if better else float("nan")
+        if abs(tr - max_time_ratio) <= 0.15 * max_time_ratio:
+            tr = paired_time_ratio(worlds, cfg, aco.PROPOSED, seeds[:1], repeats=2)
+        cands.append({"group": "tube", "option": label, "cfg": cfg, "recs": recs, "p": p, "time_ratio": tr,
+                      "order": order, **s})
+    ok = [c for c in cands if c["p"] < p_max and c["time_ratio"] <= max_time_ratio and c["mean"] < base_mean]
+    table = [{k: c[k] for k in ("group", "option", "mean", "median", "max", "iteration", "p", "time_ratio")}
+             for c in sorted(cands, key=lambda c: c["mean"])]
+    rnd += 1
+    if not ok:
+        steps.append({"round": rnd, "stage": "tube", "option": None, "accepted": False, "candidates": table})
+        log(f"  round {rnd} (tube): no radius improves significantly within the time limit")
+        return cur, steps
+    m_best = min(c["mean"] for c in ok)
+    win = min((c for c in ok if c["mean"] <= m_best + 1e-12), key=lambda c: c["order"])
+    steps.append({"round": rnd, "stage": "tube", "option": f"tube: {win['option']}", "accepted": True,
+                  "candidates": table, **{k: win[k] for k in ("mean", "median", "q25", "q75", "max", "iteration",
+                                                              "time_s", "p", "time_ratio")}})
+    log(f"  round {rnd} (tube): + {win['option']}  mean {win['mean']:.4f}  median {win['median']:.4f}"
+        f"  p {win['p']:.2g}  time x{win['time_ratio']:.2f}")
+    cur, more = forward_selection(runner, worlds, seeds, log, p_max, max_time_ratio, groups=RULE_GROUPS,
+                                  start=win["cfg"], first_round=rnd + 1)
+    return cur, steps + more[1:]
+
+
+def forward_selection(runner, worlds, seeds, log=print, p_max: float = 0.05, max_time_ratio: float = 2.0,
+                      groups=None, start=None, first_round: int = 1):
+    """Forward selection of options (:data:`OPTION_GROUPS`, or only ``groups``) from aco-proposed (or
+    ``start``) on ``worlds``: (config, steps); steps[0] is the starting colony."""
     from acoplan import aco
 
     ref = aco.PROPOSED
-    cur = dataclasses.replace(aco.PROPOSED, name="aco-best")
+    cur = dataclasses.replace(aco.PROPOSED if start is None else start, name="aco-best")
     cur_recs = runner.many(worlds, cur, seeds)
     taken: dict[str, str] = {}
-    steps = [{"round": 0, "option": "aco-proposed", **_summary(cur_recs), "p": None, "time_ratio": 1.0,
-              "accepted": True, "candidates": []}]
-    log(f"  round 0: aco-proposed  mean {steps[0]['mean']:.4f}  median {steps[0]['median']:.4f}")
-    rnd = 0
+    stage = "rules" if groups is not None else "all"
+    steps = [{"round": first_round - 1, "stage": stage, "option": "aco-proposed" if start is None else "start",
+              **_summary(cur_recs), "p": None, "time_ratio": 1.0, "accepted": True, "candidates": []}]
+    if start is None:
+        log(f"  round 0: aco-proposed  mean {steps[0]['mean']:.4f}  median {steps[0]['median']:.4f}")
+    rnd = first_round - 1
     while True:
         rnd += 1
         cands = []
         order = 0
         for group, options in OPTION_GROUPS.items():
+            if groups is not None and group not in groups:
+                continue
             for label, changes in options.items():
                 order += 1
                 if taken.get(group) == label:
@@ -380,7 +445,7 @@ def forward_selection(runner, worlds, seeds, log=print, p_max: float = 0.05, max
         table = [{k: c[k] for k in ("group", "option", "mean", "median", "max", "iteration", "p", "time_ratio")}
                  for c in sorted(cands, key=lambda c: c["mean"])]
         if not ok:
-            steps.append({"round": rnd, "option": None, "accepted": False, "candidates": table})
+            steps.append({"round": rnd, "stage": stage, "option": None, "accepted": False, "candidates": table})
             log(f"  round {rnd}: no option improves significantly within the time limit; stop")
             break
         # equal means (e.g. two deposit rules that give the same colony) go to the option listed first, not
@@ -389,7 +454,7 @@ def forward_selection(runner, worlds, seeds, log=print, p_max: float = 0.05, max
         win = min((c for c in ok if c["mean"] <= m_best + 1e-12), key=lambda c: c["order"])
         cur, cur_recs = win["cfg"], win["recs"]
         taken[win["group"]] = win["option"]
-        steps.append({"round": rnd, "option": f"{win['group']}: {win['option']}", "accepted": True,
+        steps.append({"round": rnd, "stage": stage, "option": f"{win['group']}: {win['option']}", "accepted": True,
                       "candidates": table, **{k: win[k] for k in ("mean", "median", "q25", "q75", "max",
                                                                      "iteration", "time_s", "p", "time_ratio")}})
         log(f"  round {rnd}: + {win['group']}: {win['option']}  mean {win['mean']:.4f}  median {win['median']:.4f}"
@@ -489,7 +554,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.study_aco", description=__doc__.split("\n\n")[0])
     p.add_argument("scenarios", nargs="*", default=["simple", "complex"], help="scenario names or .toml paths")
     p.add_argument("--seeds", type=int, default=10, help="seeds per variant in the ablation (default 10)")
-    p.add_argument("--tune-worlds", type=int, default=10, help="generated worlds for choosing aco-best")
+    p.add_argument("--tune-worlds", type=int, default=20, help="generated worlds for choosing aco-best")
     p.add_argument("--tune-seeds", type=int, default=3, help="seeds per world in the selection")
     p.add_argument("--holdout-worlds", type=int, default=8, help="held-out generated worlds in the report")
     p.add_argument("--holdout-seeds", type=int, default=5, help="seeds per held-out world")
@@ -539,7 +604,7 @@ def main(argv=None) -> int:
     if args.skip_selection:
         chosen, steps = aco.BEST, []
     else:
-        chosen, steps = forward_selection(runner, tune, tune_seeds, log)
+        chosen, steps = select_best(runner, tune, tune_seeds, log)
     chosen_changes = config_changes(chosen)
     stored_changes = config_changes(aco.BEST)
     same_as_stored = chosen_changes == stored_changes
@@ -587,20 +652,22 @@ def main(argv=None) -> int:
           f"time = median CPU seconds per run. {runner.runs} runs, {elapsed:.0f} s.", ""]
     md += ["## aco-best: forward selection on generated worlds", "",
            f"{len(tune)} generated worlds (generator seeds from {TUNE_SEEDS_FROM}; skipped {tune_skipped}), "
-           f"{len(tune_seeds)} seeds each. Each round tries every option not yet taken and keeps the lowest mean "
-           f"ratio if one-sided p < 0.05 against the current colony and its CPU time <= 2x aco-proposed's "
-           f"(paired timing on the first 5 worlds, seed 0; on all of them, twice, within 15 % of the limit).", ""]
+           f"{len(tune_seeds)} seeds each. Stage *rules*: each round tries every option of the colony's rules "
+           f"not yet taken and keeps the lowest mean ratio if one-sided p < 0.05 against the current colony and "
+           f"its CPU time <= 2x aco-proposed's (paired timing on the first 5 worlds, seed 0; on all of them, "
+           f"twice, within 15 % of the limit); stage *tube*: the radius with the lowest mean ratio among those "
+           f"that beat that colony under the same two conditions; then the rules again, from there.", ""]
     if steps:
         rows = []
         for st in steps:
             if st["accepted"]:
-                rows.append([st["round"], st["option"], f"{st['mean']:.4f}", f"{st['median']:.4f}",
-                             f"{st['max']:.4f}", f"{st['iteration']:.0f}", _fmt_p(st["p"]),
+                rows.append([st["round"], st.get("stage", ""), st["option"], f"{st['mean']:.4f}",
+                             f"{st['median']:.4f}", f"{st['max']:.4f}", f"{st['iteration']:.0f}", _fmt_p(st["p"]),
                              f"{st['time_ratio']:.2f}"])
             else:
-                rows.append([st["round"], "(none accepted: stop)", "", "", "", "", "", ""])
-        md.append(_md_table(["round", "option taken", "mean ratio", "median", "max", "it", "p", "time / proposed"],
-                            rows))
+                rows.append([st["round"], st.get("stage", ""), "(none accepted)", "", "", "", "", "", ""])
+        md.append(_md_table(["round", "stage", "option taken", "mean ratio", "median", "max", "it", "p",
+                             "time / proposed"], rows))
         md += ["", "Candidates of each round (mean ratio, one-sided p against the round's starting colony, and the "
                    "time ratio of those that improve significantly):", ""]
         for st in steps[1:]:
