@@ -43,13 +43,21 @@ Construction
 Sloped regions (``shape="sloped"``)
     A box cut by a floor plane ``z >= a x + b y + d`` (and, under a ceiling,
     ``z <= a x + b y + e``), the slope fitted to the terrain of the initial
-    run: certified when every cell within ``c`` of the footprint lies at least
-    ``c sqrt(1 + a^2 + b^2) + margin`` below the plane (then the whole
-    half-space above it is ``c`` away) and every footprint cell keeps the
-    ceiling plane within ``max_agl_m - margin`` of its lowest point
-    (:meth:`BoxCertifier.plane_floor`, :meth:`BoxCertifier.plane_ceiling`);
-    grown face by face the same way. ``Corridor.halfspaces(i)`` gives the
-    region as ``A p <= b``.
+    run: certified when every cell at horizontal distance ``dist < c`` from the
+    footprint lies at least ``depth_needed(dist) + margin`` below the plane
+    (``c sqrt(1 + a^2 + b^2)``, the distance to the whole half-space, over and
+    near the footprint; less farther out, where the region's points are also
+    that far sideways: :meth:`BoxCertifier.depth_needed`) and every footprint
+    cell keeps the ceiling plane within ``max_agl_m - margin`` of its lowest
+    point (:meth:`BoxCertifier.plane_floor`, :meth:`BoxCertifier.plane_ceiling`).
+    "Below the plane" is bounded per cell by a rigorous bound of
+    ``h - (a x + b y)`` (:meth:`BoundGrid.plane_excess`: first order, from
+    tables of rigorous slope bounds, so a cell on a flank parallel to the plane
+    no longer pays the slope times its width); grown face by face the same way.
+    ``Corridor.halfspaces(i)`` gives the region as ``A p <= b``. ``widen_m``
+    pads the initial footprints more than ``pad_m`` (halving back to it where
+    the region would not hold the run): wider regions, so a GCS curve can leave
+    the seed's ground track (the GCS backend's first passes).
 
 :func:`corridor` returns a frozen :class:`Corridor`; :func:`free_space_boxes`
 covers the whole world with boxes grown the same way from a grid of seed
@@ -191,6 +199,51 @@ class BoxCertifier:
         req = self.grid.hi[ia:ib + 1, ja:jb + 1] + np.sqrt(np.maximum(c * c - d2, 0.0))
         return float(np.max(req, where=near, initial=-math.inf)) + self.margin
 
+    def _windows(self, x0, x1, y0, y1):
+        """Vectorised :meth:`BoundGrid.index_range` (by bisection) for K rectangles: cell index tables
+        I (K, W), J (K, H) padded to the widest window, and the masks of the real entries."""
+        g = self.grid
+        nx, ny = len(g.xe) - 1, len(g.ye) - 1
+        ia = np.clip(np.searchsorted(g.xe, x0, side="right") - 1, 0, nx - 1)
+        ib = np.clip(np.maximum(np.searchsorted(g.xe, x1, side="left") - 1, ia), 0, nx - 1)
+        ja = np.clip(np.searchsorted(g.ye, y0, side="right") - 1, 0, ny - 1)
+        jb = np.clip(np.maximum(np.searchsorted(g.ye, y1, side="left") - 1, ja), 0, ny - 1)
+        I = ia[:, None] + np.arange(int((ib - ia).max()) + 1)[None, :]
+        J = ja[:, None] + np.arange(int((jb - ja).max()) + 1)[None, :]
+        mi, mj = I <= ib[:, None], J <= jb[:, None]
+        return np.minimum(I, nx - 1), np.minimum(J, ny - 1), mi, mj
+
+    def floors_at(self, xy, r: float) -> np.ndarray:
+        """:meth:`floor` of the squares of half-width r around the points xy (K, 2), vectorised."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(xy) == 0:
+            return np.zeros(0)
+        self.queries += len(xy)
+        g = self.grid
+        c = self.c
+        x0, x1, y0, y1 = xy[:, 0] - r, xy[:, 0] + r, xy[:, 1] - r, xy[:, 1] + r
+        I, J, mi, mj = self._windows(np.maximum(x0 - c, g.xe[0]), np.minimum(x1 + c, g.xe[-1]),
+                                     np.maximum(y0 - c, g.ye[0]), np.minimum(y1 + c, g.ye[-1]))
+        dx = np.maximum(np.maximum(x0[:, None] - g.xe[I + 1], g.xe[I] - x1[:, None]), 0.0)
+        dy = np.maximum(np.maximum(y0[:, None] - g.ye[J + 1], g.ye[J] - y1[:, None]), 0.0)
+        d2 = dx[:, :, None] ** 2 + dy[:, None, :] ** 2
+        near = (d2 < c * c) & mi[:, :, None] & mj[:, None, :]
+        req = g.hi[I[:, :, None], J[:, None, :]] + np.sqrt(np.maximum(c * c - d2, 0.0))
+        return np.max(req, axis=(1, 2), where=near, initial=-math.inf) + self.margin
+
+    def ceilings_at(self, xy, r: float) -> np.ndarray:
+        """:meth:`ceiling` of the squares of half-width r around the points xy (K, 2), vectorised."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        top = float(self.size[2])
+        if self.agl is None or len(xy) == 0:
+            return np.full(len(xy), top)
+        self.queries += len(xy)
+        g = self.grid
+        I, J, mi, mj = self._windows(xy[:, 0] - r, xy[:, 0] + r, xy[:, 1] - r, xy[:, 1] + r)
+        L = g.lo[I[:, :, None], J[:, None, :]]
+        lo = np.min(L, axis=(1, 2), where=mi[:, :, None] & mj[:, None, :], initial=math.inf)
+        return np.minimum(top, lo + self.agl - self.margin)
+
     def ceiling(self, x0, x1, y0, y1) -> float:
         """Highest certified z1 of a box with footprint [x0, x1] x [y0, y1] (world top without a ceiling)."""
         top = float(self.size[2])
@@ -250,7 +303,14 @@ class BoxCertifier:
         e = np.maximum(np.maximum(lo[other] - fb, fa - hi[other]), 0.0)
         # a cell straddling the face is already at its final distance along the axis
         return SimpleNamespace(room=room, other=other, H=H, L=L, gap=gap, e=e, beyond=gap >= 0.0, fa=fa, fb=fb,
-                               xa=xa, xb=xb, ya=ya, yb=yb)
+                               xa=xa, xb=xb, ya=ya, yb=yb, idx=(ia, ib, ja, jb), axis=axis)
+
+    def _excess(self, w, a: float, b: float, upper: bool) -> np.ndarray:
+        """:meth:`BoundGrid.plane_excess` on a face window's cells, in its (along, across) layout."""
+        ia, ib, ja, jb = w.idx  # (along, across) index ranges: x, y for axis 0; y, x for axis 1
+        if w.axis == 0:
+            return self.grid.plane_excess(ia, ib, ja, jb, a, b, upper)
+        return self.grid.plane_excess(ja, jb, ia, ib, a, b, upper).T
 
     def _side_room(self, lo, hi, axis: int, up: bool, cap: float) -> float:
         """How far the side face (axis, up/down) can move out, at most ``cap``, keeping the floor
@@ -295,22 +355,54 @@ class BoxCertifier:
         return lo, hi
 
     # -- sloped floors and ceilings ---------------------------------------------------------------
+    def depth_needed(self, dist, a: float, b: float):
+        """The depth below the plane z = a x + b y + d (vertically, at its own ground track) a surface
+        point at horizontal distance ``dist`` from the footprint needs to be ``c`` from the region
+        {footprint} x {z >= plane} (inf-free: -inf where dist >= c, no requirement).
+
+        With G = |(a, b)| and D the depth, every region point p is at horizontal offset t >= dist and at
+        least D - G t higher (the plane falls at most G t over t), so |p - q|^2 >= min over t >= dist of
+        t^2 + max(D - G t, 0)^2: D^2 / (1 + G^2) (the distance to the half-space) when the unconstrained
+        minimiser t* = D G / (1 + G^2) is >= dist, else dist^2 + max(D - G dist, 0)^2. Hence D >=
+        c sqrt(1 + G^2) for dist <= d* = c G / sqrt(1 + G^2), and D >= G dist + sqrt(c^2 - dist^2) for
+        d* < dist < c (continuous at d*; G = 0: the box rule sqrt(c^2 - dist^2))."""
+        c = self.c
+        G = math.hypot(a, b)
+        dist = np.asarray(dist, dtype=float)
+        full = c * math.sqrt(1.0 + G * G)
+        dstar = c * G / math.sqrt(1.0 + G * G)
+        ring = G * dist + np.sqrt(np.maximum(c * c - dist * dist, 0.0))
+        return np.where(dist >= c, -math.inf, np.where(dist <= dstar, full, np.minimum(ring, full)))
+
+    def dist_needed(self, depth, a: float, b: float):
+        """The inverse of :meth:`depth_needed`: the horizontal distance from the footprint a surface point
+        at ``depth`` below the plane needs (0 when depth >= c sqrt(1 + G^2); c when depth <= G c):
+        the larger root of (1 + G^2) t^2 - 2 D G t + D^2 - c^2 = 0."""
+        c = self.c
+        G = math.hypot(a, b)
+        D = np.asarray(depth, dtype=float)
+        full = c * math.sqrt(1.0 + G * G)
+        root = (D * G + np.sqrt(np.maximum((1.0 + G * G) * c * c - D * D, 0.0))) / (1.0 + G * G)
+        # a little outwards: the requirement is monotone, so a hair more distance stays sound
+        return np.where(D >= full, 0.0, np.where(D <= G * c, c, np.minimum(root * (1.0 + 1e-12) + 1e-9, c)))
+
     def plane_floor(self, x0, x1, y0, y1, a: float, b: float) -> float:
         """Lowest d such that {z >= a x + b y + d} over the footprint is certified clear.
 
-        A surface point at least c * sqrt(1 + a^2 + b^2) below the plane (vertically) is at least c
-        from the half-space above it; points farther than c horizontally from the footprint are far
-        anyway. So per cell within c of the footprint: d >= hi - min over the cell of (a x + b y) +
-        c sqrt(1 + a^2 + b^2) + margin."""
+        Per cell within c of the footprint (at horizontal distance dist): d >= E + depth_needed(dist) +
+        margin, with E a rigorous upper bound of h - (a x + b y) over the cell
+        (:meth:`BoundGrid.plane_excess`) and :meth:`depth_needed` the depth a surface point there
+        needs to be c from every region point (c sqrt(1 + a^2 + b^2), the distance to the half-space,
+        over the footprint and near it; less farther out). Points farther than c horizontally from the
+        footprint are far anyway."""
         self.queries += 1
         c = self.c
         g = self.grid
         ia, ib, ja, jb, dx, dy = self._cells_near(x0, x1, y0, y1)
-        near = (dx[:, None] ** 2 + dy[None, :] ** 2) < c * c
-        xs = g.xe[ia:ib + 1] if a >= 0 else g.xe[ia + 1:ib + 2]
-        ys = g.ye[ja:jb + 1] if b >= 0 else g.ye[ja + 1:jb + 2]
-        req = g.hi[ia:ib + 1, ja:jb + 1] - (a * xs[:, None] + b * ys[None, :])
-        return float(np.max(req, where=near, initial=-math.inf)) + c * math.sqrt(1.0 + a * a + b * b) + self.margin
+        dist = np.sqrt(dx[:, None] ** 2 + dy[None, :] ** 2)
+        near = dist < c
+        req = g.plane_excess(ia, ib, ja, jb, a, b, True) + self.depth_needed(dist, a, b)
+        return float(np.max(req, where=near, initial=-math.inf)) + self.margin
 
     def plane_ceiling(self, x0, x1, y0, y1, a: float, b: float) -> float:
         """Highest e such that z <= a x + b y + e keeps z - h <= max_agl_m - margin over the footprint
@@ -321,9 +413,7 @@ class BoxCertifier:
         self.queries += 1
         g = self.grid
         ia, ib, ja, jb = g.index_range(x0, x1, y0, y1)
-        xs = g.xe[ia + 1:ib + 2] if a >= 0 else g.xe[ia:ib + 1]
-        ys = g.ye[ja + 1:jb + 2] if b >= 0 else g.ye[ja:jb + 1]
-        req = g.lo[ia:ib + 1, ja:jb + 1] - (a * xs[:, None] + b * ys[None, :])
+        req = g.plane_excess(ia, ib, ja, jb, a, b, False)
         return float(req.min()) + self.agl - self.margin
 
     def _side_room_plane(self, lo, hi, axis: int, up: bool, cap: float, plane) -> float:
@@ -333,20 +423,22 @@ class BoxCertifier:
             return 0.0
         c = self.c
         a_, b_, d_, e_ = plane
-        room, other, H, L, gap, e, beyond, fa, fb = (w.room, w.other, w.H, w.L, w.gap, w.e, w.beyond, w.fa, w.fb)
-        xa, xb, ya, yb = w.xa, w.xb, w.ya, w.yb
-        pmin = a_ * np.where(a_ >= 0, xa, xb) + b_ * np.where(b_ >= 0, ya, yb)
-        bad = H - pmin > d_ - c * math.sqrt(1.0 + a_ * a_ + b_ * b_) - self.margin
-        e2 = (e * e)[None, :]
-        bind = beyond[:, None] & bad & (e2 < c * c)
+        room, other, gap, e, beyond, fa, fb = (w.room, w.other, w.gap, w.e, w.beyond, w.fa, w.fb)
+        # each cell's depth below the floor plane (less the margin): it must end at a horizontal distance
+        # of at least dist_needed(depth) from the footprint (the rule of plane_floor)
+        depth = d_ - self.margin - self._excess(w, a_, b_, True)
+        cand = beyond[:, None] & (depth < c * math.sqrt(1.0 + a_ * a_ + b_ * b_)) & (e < c)[None, :]
         t = room
-        if np.any(bind):
-            lim = gap[:, None] - np.sqrt(np.maximum(c * c - e2, 0.0))
-            t = min(t, float(np.broadcast_to(lim, bind.shape)[bind].min()))
+        if np.any(cand):
+            ii, jj = np.nonzero(cand)
+            dn = self.dist_needed(depth[ii, jj], a_, b_)
+            e2 = e[jj] ** 2
+            bind = e2 < dn * dn
+            if np.any(bind):
+                t = min(t, float((gap[ii] - np.sqrt(np.maximum(dn * dn - e2, 0.0)))[bind].min()))
         if self.agl is not None and math.isfinite(e_) and t > 0.0:
-            pmax = a_ * np.where(a_ >= 0, xb, xa) + b_ * np.where(b_ >= 0, yb, ya)
             across = (fb > lo[other]) & (fa < hi[other])
-            badc = beyond[:, None] & across[None, :] & (L - pmax + self.agl - self.margin < e_)
+            badc = beyond[:, None] & across[None, :] & (self._excess(w, a_, b_, False) + self.agl - self.margin < e_)
             if np.any(badc):
                 t = min(t, float(gap[np.any(badc, axis=1)].min()))
         return max(t, 0.0)
@@ -435,10 +527,13 @@ def corridor(scenario, seed_path, *, spacing_m: float = 20.0, pad_m: float = 12.
              run_m: float = 300.0, step_m: float = 250.0, max_side_m: float | None = None,
              min_height_m: float = 10.0, min_overlap_m: float = 2.0, slack_m: float = 10.0,
              max_boxes: int = 500, certifier: BoxCertifier | None = None, shape: str = "box",
-             max_slope: float = 1.0, clearance_m: float | None = None) -> Corridor:
+             max_slope: float = 1.0, clearance_m: float | None = None, widen_m: float | None = None) -> Corridor:
     """A chain of overlapping certified free regions over the seed's ground track (module docstring).
 
     ``clearance_m`` overrides the scenario's clearance (the refinement's limits may ask more).
+    ``widen_m`` (sloped only): the initial footprint of each region is the run's bounding box padded by
+    ``widen_m`` instead of ``pad_m`` (shrinking to ``pad_m`` with the run where that region fails); the
+    local floors, coverage and overlap squares keep ``pad_m``.
     ``shape="box"``: axis-aligned boxes. ``"sloped"``: boxes cut by a sloped floor plane (and, under a
     ceiling, a parallel sloped ceiling), the plane's slope fitted to the terrain of the initial run
     (at most ``max_slope``), certified by :meth:`BoxCertifier.plane_floor` / ``plane_ceiling``.
@@ -455,15 +550,14 @@ def corridor(scenario, seed_path, *, spacing_m: float = 20.0, pad_m: float = 12.
         return _sloped_corridor(scenario, seed_path, cert, t0, spacing_m=spacing_m, pad_m=pad_m, run_m=run_m,
                                 step_m=step_m, max_side_m=max_side_m, min_height_m=min_height_m,
                                 min_overlap_m=min_overlap_m, slack_m=slack_m, max_boxes=max_boxes,
-                                max_slope=max_slope)
+                                max_slope=max_slope, widen_m=widen_m)
     P = _clean_resample(scenario, seed_path, spacing_m)
     N = len(P)
     size = cert.size
     start, goal = P[0].copy(), P[-1].copy()
     # each point's own certified floor (over its pad square)
-    local = np.array([cert.floor(x - pad_m, x + pad_m, y - pad_m, y + pad_m) for x, y in P[:, :2]])
-    local = np.maximum(local, 0.0)
-    lceil = np.array([cert.ceiling(x - pad_m, x + pad_m, y - pad_m, y + pad_m) for x, y in P[:, :2]])
+    local = np.maximum(cert.floors_at(P[:, :2], pad_m), 0.0)
+    lceil = cert.ceilings_at(P[:, :2], pad_m)
     los, his, covers = [], [], []
     i = 0
     while True:
@@ -531,15 +625,15 @@ def corridor(scenario, seed_path, *, spacing_m: float = 20.0, pad_m: float = 12.
 
 
 def _sloped_corridor(scenario, seed_path, cert, t0, *, spacing_m, pad_m, run_m, step_m, max_side_m, min_height_m,
-                     min_overlap_m, slack_m, max_boxes, max_slope):
+                     min_overlap_m, slack_m, max_boxes, max_slope, widen_m=None):
     P = _clean_resample(scenario, seed_path, spacing_m)
     N = len(P)
     size = cert.size
     c = cert.c
     terrain = scenario.terrain
     start, goal = P[0].copy(), P[-1].copy()
-    local = np.maximum(np.array([cert.floor(x - pad_m, x + pad_m, y - pad_m, y + pad_m) for x, y in P[:, :2]]), 0.0)
-    lceil = np.array([cert.ceiling(x - pad_m, x + pad_m, y - pad_m, y + pad_m) for x, y in P[:, :2]])
+    local = np.maximum(cert.floors_at(P[:, :2], pad_m), 0.0)
+    lceil = cert.ceilings_at(P[:, :2], pad_m)
 
     def zrange(reg, xy):
         """(floor, ceiling) of a region over the points xy (K, 2)."""
@@ -555,9 +649,11 @@ def _sloped_corridor(scenario, seed_path, cert, t0, *, spacing_m, pad_m, run_m, 
         xs = np.linspace(max(x0 - c, 0.0), min(x1 + c, size[0]), 6)
         ys = np.linspace(max(y0 - c, 0.0), min(y1 + c, size[1]), 6)
         H = terrain.height_grid(xs, ys)
-        X, Y = np.meshgrid(xs, ys, indexing="ij")
-        M = np.column_stack([X.ravel() - X.mean(), Y.ravel() - Y.mean(), np.ones(X.size)])
-        a, b, _ = np.linalg.lstsq(M, H.ravel(), rcond=None)[0]
+        # the least-squares plane through the 6 x 6 heights: on a tensor grid the centred x and y columns are
+        # orthogonal, so each slope is a 1-D regression
+        u, v = xs - xs.mean(), ys - ys.mean()
+        a = float(u @ H.sum(axis=1) / max(6.0 * float(u @ u), 1e-300))
+        b = float(H.sum(axis=0) @ v / max(6.0 * float(v @ v), 1e-300))
         nrm = math.hypot(a, b)
         if nrm > max_slope:
             a, b = a * max_slope / nrm, b * max_slope / nrm
@@ -590,8 +686,10 @@ def _sloped_corridor(scenario, seed_path, cert, t0, *, spacing_m, pad_m, run_m, 
 
     regs, covers = [], []
     i = 0
+    widen = max(float(pad_m if widen_m is None else widen_m), pad_m)
     while True:
         L = float(run_m)
+        w = widen
         prev = regs[-1] if regs else None
         while True:
             j = i
@@ -603,7 +701,7 @@ def _sloped_corridor(scenario, seed_path, cert, t0, *, spacing_m, pad_m, run_m, 
                 if np.any(x2 - m2 > L):
                     break
                 mn, mx, j = m2, x2, j + 1
-            reg = make(np.maximum(mn - pad_m, 0.0), np.minimum(mx + pad_m, size[:2]))
+            reg = make(np.maximum(mn - w, 0.0), np.minimum(mx + w, size[:2]))
             f, g = zrange(reg, P[i:j + 1, :2])
             ok = bool(np.all(g - f >= min_height_m))
             if ok and i == 0:
@@ -612,9 +710,11 @@ def _sloped_corridor(scenario, seed_path, cert, t0, *, spacing_m, pad_m, run_m, 
                 ok = holds(reg, goal) or j > i
             if ok and prev is not None:
                 ok = overlap_ok(prev, reg, P[i])
-            if ok or L <= 0.0:
+            if ok or (L <= 0.0 and w <= pad_m):
                 break
+            # a shorter run and a narrower initial footprint (widen_m halves down to pad_m)
             L = 0.0 if L < 2.0 * spacing_m else 0.5 * L
+            w = max(pad_m, 0.5 * w)
         if not ok:
             raise ValueError(f"no certified region at seed point {i} of {N} ({np.round(P[i], 1).tolist()})"
                              + ("" if prev is None else ", or no overlap with the previous one"))

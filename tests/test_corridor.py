@@ -180,3 +180,120 @@ def test_sloped_corridor_regions_free_and_chained(name):
     # the sloped floors follow the terrain: far fewer regions than boxes under jacksboro's ceiling
     if name == "jacksboro":
         assert C.n_boxes < corridor(sc, np.vstack([sc.start, sc.goal]), run_m=100.0).n_boxes
+
+
+# -- the first-order plane bounds, the ring relief and the GCS passes' corridors (issue #16) -------------
+def test_slope_tables_and_plane_excess_contain_samples(complex_sc):
+    from acoplan.terrain.bounds import BoundGrid, peak_cell_slope_tables, raster_subbox_bounds, \
+        raster_subbox_slope_tables
+
+    rng = np.random.default_rng(4)
+    z = np.cumsum(np.cumsum(rng.normal(0, 8, (14, 12)), axis=0), axis=1) - 20.0
+    cases = []
+    t = complex_sc.terrain
+    xe = np.linspace(1500, 1800, 31)
+    ye = np.linspace(2400, 2700, 31)
+    lo, hi = t.cell_bounds(xe, ye)
+    cases.append((t, BoundGrid(xe, ye, lo, hi, slopes=peak_cell_slope_tables(t.base_m, t.peaks, xe, ye))))
+    for sea in (False, True):
+        r = RasterTerrain(z, 100.0, 50.0, 40.0, 50.0, sea_surface=sea)
+        cases.append((r, BoundGrid(*raster_subbox_bounds(r, 3), slopes=raster_subbox_slope_tables(r, 3))))
+    for terrain, g in cases:
+        nx, ny = g.hi.shape
+        for _ in range(300):
+            i, j = int(rng.integers(nx)), int(rng.integers(ny))
+            a, b = rng.uniform(-1.5, 1.5, 2)
+            xs = np.linspace(g.xe[i], g.xe[i + 1], 9)
+            ys = np.linspace(g.ye[j], g.ye[j + 1], 9)
+            X, Y = np.meshgrid(xs, ys, indexing="ij")
+            H = terrain.height(X, Y)
+            F = H - a * X - b * Y
+            assert g.plane_excess(i, i, j, j, a, b, True)[0, 0] >= F.max() - 1e-9
+            assert g.plane_excess(i, i, j, j, a, b, False)[0, 0] <= F.min() + 1e-9
+            assert g.lo[i, j] <= H.min() + 1e-9 and H.max() <= g.hi[i, j] + 1e-9
+            if not getattr(terrain.data, "sea", False):
+                gx, gy = terrain.gradient(X, Y)
+                ml, mh, gxl, gxh, gyl, gyh = (s[i, j] for s in g.slopes)
+                assert gxl <= gx.min() + 1e-9 and gx.max() <= gxh + 1e-9
+                assert gyl <= gy.min() + 1e-9 and gy.max() <= gyh + 1e-9
+    # and tight: on the 10 m cells of complex, within a metre of the sampled extreme for planes near the slope
+    t, g = cases[0]
+    gaps = []
+    for i in range(0, 30, 3):
+        for j in range(0, 30, 3):
+            xc, yc = 0.5 * (g.xe[i] + g.xe[i + 1]), 0.5 * (g.ye[j] + g.ye[j + 1])
+            a, b = (float(v) for v in t.gradient(xc, yc))
+            X, Y = np.meshgrid(np.linspace(g.xe[i], g.xe[i + 1], 15), np.linspace(g.ye[j], g.ye[j + 1], 15),
+                               indexing="ij")
+            gaps.append(g.plane_excess(i, i, j, j, a, b, True)[0, 0] - (t.height(X, Y) - a * X - b * Y).max())
+    assert max(gaps) < 1.0
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.3, 1.0, 2.0])
+def test_depth_needed_keeps_the_clearance_from_the_region(complex_sc, slope):
+    """A surface point at depth_needed(dist) below the plane, dist from the footprint, is >= c from every
+    point of {footprint} x {z >= plane} (checked numerically: the footprint sampled finely, the region's
+    nearest height above each ground point), in several directions of the plane's slope."""
+    cert = BoxCertifier(complex_sc)
+    c = cert.c
+    x0, x1, y0, y1 = 0.0, 300.0, 0.0, 300.0
+    xs = np.linspace(x0, x1, 601)
+    X, Y = np.meshgrid(xs, xs, indexing="ij")
+    for ang in np.linspace(0, 2 * np.pi, 7)[:-1]:
+        a, b = slope * np.cos(ang), slope * np.sin(ang)
+        plane = a * X + b * Y
+        for dist in (0.0, 5.0, 20.0, 35.0, 45.0, 49.0):
+            D = float(cert.depth_needed(dist, a, b))
+            assert math_isclose_or_less(D, c * np.sqrt(1 + slope ** 2))
+            q = np.array([x0 - dist, 150.0])
+            qz = a * q[0] + b * q[1] - D
+            Z = np.maximum(plane, qz)  # the region's point above (x, y) nearest q
+            d2 = (X - q[0]) ** 2 + (Y - q[1]) ** 2 + (Z - qz) ** 2
+            assert np.sqrt(d2.min()) >= c - 1e-6, (slope, ang, dist, np.sqrt(d2.min()))
+            # the inverse
+            if D > slope * c:
+                assert float(cert.dist_needed(D, a, b)) <= dist + 1e-6
+
+
+def math_isclose_or_less(x, y):
+    return x <= y + 1e-9
+
+
+def _assert_region_boundaries_free(sc, C, n=40):
+    """The exact clearance on every region's floor facet (n x n points of the footprint on the floor plane,
+    and 5 and 20 m above it) and on its side walls from the floor 150 m up: where a region is nearest the
+    terrain. Returns the smallest clearance minus the certified one."""
+    t = sc.terrain
+    worst = np.inf
+    for i in range(C.n_boxes):
+        lo, hi = C.lo[i], C.hi[i]
+        A, b = C.halfspaces(i)
+        a_, b_, d_ = C.floor_planes[i]
+        xs, ys = np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n)
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        F = np.maximum(a_ * X + b_ * Y + d_, lo[2])
+        pts = [np.column_stack([X.ravel(), Y.ravel(), (F + dz).ravel()]) for dz in (0.0, 5.0, 20.0)]
+        zs = np.linspace(0.0, 150.0, 11)
+        for xy in (np.column_stack([xs, np.full(n, lo[1])]), np.column_stack([xs, np.full(n, hi[1])]),
+                   np.column_stack([np.full(n, lo[0]), ys]), np.column_stack([np.full(n, hi[0]), ys])):
+            f = np.maximum(a_ * xy[:, 0] + b_ * xy[:, 1] + d_, lo[2])
+            pts.append(np.column_stack([np.repeat(xy, len(zs), axis=0), (f[:, None] + zs[None, :]).ravel()]))
+        p = np.vstack(pts)
+        p = p[np.all(p @ A.T <= b + 1e-6, axis=1)]
+        if len(p):
+            worst = min(worst, float(t.clearance(p).min()) - sc.clearance_m)
+    return worst
+
+
+@pytest.mark.parametrize("name", ["complex", "jacksboro"])
+@pytest.mark.parametrize("widen", [None, 150.0])
+def test_corridor_passes_regions_free_on_their_boundaries(name, widen):
+    """The corridors the GCS passes build (A* seed; widened initial footprints, 70 m runs): every region's
+    floor and walls keep the exact clearance, and the regions lie under the ceiling."""
+    sc = acoplan.Scenario.load(name)
+    seed = acoplan.plan(sc, "astar", seed=0).path
+    C = corridor(sc, seed, run_m=70.0 if widen is None else 100.0, shape="sloped", widen_m=widen,
+                 max_side_m=1000.0)
+    worst = _assert_region_boundaries_free(sc, C)
+    assert worst >= 0.0, worst
+    _assert_regions_free(sc, C, getattr(sc.vehicle, "max_agl_m", None), n=8)

@@ -111,3 +111,20 @@ def test_seed_free_reference_on_jacksboro_says_why_it_fails():
     traj = reference(sc, time_budget_s=30)
     assert not traj.feasible and traj.status == "solver_failed"
     assert "do not connect" in traj.message or "no certified box" in traj.message
+
+
+def test_gcs_passes_leave_the_seed_track_and_match_the_scp_length():
+    """Issue #16: from the A* seed on complex the corridor passes (wide, then narrow) give a GCS curve no
+    longer than the SCP's from the same seed, inside the last pass's certified regions and feasible."""
+    sc = acoplan.Scenario.load("complex")
+    seed = acoplan.plan(sc, "astar", seed=0).path
+    lim = trajopt.Limits.from_scenario(sc)
+    scp = trajopt.refine(sc, seed, limits=lim)
+    g = trajopt.refine(sc, seed, limits=lim, options=trajopt.RefineOptions(backend="gcs", gcs_polish="never"))
+    gi = g.info["gcs"]
+    assert g.feasible, g.message
+    assert [p.get("widen_m") for p in gi["passes"]] == [w for w, *_ in trajopt.gcs.CORRIDOR_PASSES]
+    assert all("error" not in p for p in gi["passes"])
+    assert gi["meets_curvature"] and gi["length_m"] <= scp.metrics.length_m
+    assert _inside(g.positions_m, g.info["corridor"]).all()
+    assert g.metrics.min_clearance_m >= sc.clearance_m

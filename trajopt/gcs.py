@@ -20,6 +20,12 @@
    (``SolveConvexRestriction``), a single SOCP solved by Clarabel.
    Each Bezier piece lies in the convex hull of its control points, hence in
    its region: the curve is free by construction.
+   Steps 1-2 run in passes (:data:`CORRIDOR_PASSES`): each pass's corridor is
+   built around the previous pass's curve (the first around the seed), from
+   wide regions (lateral room: the curve leaves the seed's ground track for a
+   lower way round a peak) to narrow ones (floors close to the terrain); the
+   intermediate passes use quadratic C1 pieces (they only place the next
+   corridor); the last pass's curve is the result (``info["gcs"]["passes"]``).
 3. The curve is sampled densely by arc length; :func:`trajopt.refine` then
    times the samples (the same speed profile as the SCP route) and runs the
    same independent final check.
@@ -214,49 +220,106 @@ def _finish_gcs(scenario, traj, limits, opt, v_start, v_end, gcs_info, info, ite
                             curvature_per_m=None, history=hist, info=info)
 
 
-def gcs_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=None, v_end=None) -> OptimizerOutcome:
-    """The GCS backend (see the module docstring). Failures are statuses, never exceptions."""
+#: The corridor passes: (widen_m, run scale, seed spacing m). Each pass builds its corridor around the previous
+#: pass's GCS curve (the first around the seed) and solves the GCS over it; the last pass's curve is the
+#: result. A wide first pass (sloped regions' initial footprints padded by 150 m: lateral room, higher
+#: floors) lets the curve leave the seed's ground track for a lower way round a peak, which a chain of regions
+#: fitted tightly to the seed cannot (consecutive regions overlap around the seed, so the curve stays within
+#: some ten metres of it); the narrower passes then bring the floors down to the terrain along the new track
+#: (the last one with runs of 0.7 ``gcs_run_m``: more, smaller regions whose planes follow the terrain more
+#: closely). Measured in docs/gcs.md (section 3, "Corridor passes").
+CORRIDOR_PASSES = ((150.0, 1.0, 40.0), (50.0, 1.0, 20.0), (None, 0.7, 20.0))
+#: the longest side of a corridor region (larger ones only cost certificate queries: regions above a ramp
+#: of the terrain grew to 10 km without shortening the curve)
+CORRIDOR_MAX_SIDE_M = 1000.0
+
+
+def _corridor_pass(scenario, seed, limits, opt, widen_m, run_scale, spacing_m=20.0, final=True):
+    """One corridor + GCS pass -> (corridor, trajectory or None, result, dict of numbers) or raises ValueError
+    (no corridor) / Drake's errors."""
     from acoplan.corridor import corridor
 
+    if not final:
+        # an intermediate pass only places the next corridor: quadratic C1 pieces are enough for that
+        opt = opt.replace(gcs_order=min(opt.gcs_order, 2), gcs_continuity=1)
+    cor = corridor(scenario, seed, run_m=opt.gcs_run_m * run_scale, margin_m=opt.gcs_box_margin_m,
+                   shape=opt.gcs_corridor, clearance_m=limits.clearance_m, widen_m=widen_m,
+                   max_side_m=CORRIDOR_MAX_SIDE_M, spacing_m=spacing_m)
+    n = cor.n_boxes
+    hs = [cor.halfspaces(i) for i in range(n)]
+    tb = time.perf_counter()
+    prob = GcsProblem(scenario, cor.lo, cor.hi, [(i, i + 1) for i in range(n - 1)], 0, n - 1, limits,
+                      order=opt.gcs_order, continuity=opt.gcs_continuity, time_weight=opt.gcs_time_weight,
+                      halfspaces=None if cor.floor_planes is None else hs)
+    build = time.perf_counter() - tb
+    traj, result, ts = prob.solve_chain()
+    rec = dict(widen_m=widen_m, run_m=opt.gcs_run_m * run_scale, n_boxes=n, corridor_time_s=cor.info["time_s"],
+               build_time_s=build, solve_time_s=ts, solver_result=str(result.get_solution_result()))
+    return cor, hs, traj, result, rec
+
+
+def gcs_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=None, v_end=None,
+                 passes=None) -> OptimizerOutcome:
+    """The GCS backend (see the module docstring): the corridor passes of ``passes`` (default
+    :data:`CORRIDOR_PASSES`), each around the previous pass's curve. Failures are statuses, never
+    exceptions; a pass that fails is skipped (its seed goes on to the next), and when the last one fails the
+    last successful pass's curve is the result."""
     t0 = time.perf_counter()
     ends = np.vstack([scenario.start, scenario.goal])
+    passes = CORRIDOR_PASSES if passes is None else tuple(passes)
     info: dict = {}
-    try:
-        cor = corridor(scenario, seed, run_m=opt.gcs_run_m, margin_m=opt.gcs_box_margin_m, shape=opt.gcs_corridor,
-                       clearance_m=limits.clearance_m)
-    except ValueError as exc:
-        status = "invalid_seed" if "seed path" in str(exc) else "solver_failed"
-        return OptimizerOutcome("gcs", status, f"no certified corridor: {exc}", 0, ends,
-                                info={"corridor_error": str(exc)})
-    except Exception as exc:  # statuses, never exceptions
-        return OptimizerOutcome("gcs", "solver_failed", f"corridor raised {type(exc).__name__}: {exc}", 0, ends,
-                                info={"corridor_error": repr(exc)})
+    recs = []
+    best = None  # (corridor, halfspaces, traj, result, rec) of the last successful pass
+    cur_seed = seed
+    err = None
+    for k, ps in enumerate(passes):
+        widen, scale = ps[0], ps[1]
+        try:
+            cor, hs, traj, result, rec = _corridor_pass(scenario, cur_seed, limits, opt, *ps,
+                                                        final=k == len(passes) - 1)
+        except ValueError as exc:
+            recs.append(dict(widen_m=widen, run_m=opt.gcs_run_m * scale, error=str(exc)))
+            err = err or ("corridor", exc)
+            continue
+        except Exception as exc:  # statuses, never exceptions
+            recs.append(dict(widen_m=widen, run_m=opt.gcs_run_m * scale, error=repr(exc)))
+            err = err or ("raised", exc)
+            continue
+        recs.append(rec)
+        if traj is None:
+            err = err or ("solve", result)
+            continue
+        best = (cor, hs, traj, result, rec)
+        if k < len(passes) - 1:
+            # the next pass's seed: the curve sampled finely enough for the corridor's 20 m resampling
+            cur_seed = _sample_curve(traj, 10.0)
+            cur_seed[0], cur_seed[-1] = scenario.start, scenario.goal
+            rec["length_m"] = float(np.linalg.norm(np.diff(cur_seed, axis=0), axis=1).sum())
+    gcs_info = dict(passes=recs, corridor_time_s=float(sum(r.get("corridor_time_s", 0.0) for r in recs)),
+                    solve_time_s=float(sum(r.get("solve_time_s", 0.0) for r in recs)),
+                    build_time_s=float(sum(r.get("build_time_s", 0.0) for r in recs)))
+    if best is None:
+        kind, exc = err
+        if kind == "corridor":
+            status = "invalid_seed" if "seed path" in str(exc) else "solver_failed"
+            return OptimizerOutcome("gcs", status, f"no certified corridor: {exc}", 0, ends,
+                                    info={"corridor_error": str(exc), "gcs": gcs_info})
+        if kind == "raised":
+            return OptimizerOutcome("gcs", "solver_failed", f"GCS raised {type(exc).__name__}: {exc}", 0, ends,
+                                    info={"corridor_error": repr(exc), "gcs": gcs_info})
+        return OptimizerOutcome("gcs", "solver_failed", f"GCS convex restriction failed: "
+                                f"{exc.get_solution_result()}", len(recs), ends, info={"gcs": gcs_info})
+    cor, hs, traj, result, rec = best
     n = cor.n_boxes
-    gcs_info = dict(n_boxes=n, corridor_time_s=cor.info["time_s"], corridor_grid_time_s=cor.info["grid_time_s"])
-    hs = [cor.halfspaces(i) for i in range(n)]
+    gcs_info.update(n_boxes=n, corridor_grid_time_s=cor.info["grid_time_s"], solver_result=rec["solver_result"],
+                    solver=str(result.get_solver_id().name()), n_passes=len(recs))
     info["corridor"] = dict(n_boxes=n, shape=opt.gcs_corridor, lo_m=cor.lo.tolist(), hi_m=cor.hi.tolist(),
                             covers=cor.covers.tolist(), A=[h[0].tolist() for h in hs], b_m=[h[1].tolist() for h in hs])
-    try:
-        tb = time.perf_counter()
-        prob = GcsProblem(scenario, cor.lo, cor.hi, [(i, i + 1) for i in range(n - 1)], 0, n - 1, limits,
-                          order=opt.gcs_order, continuity=opt.gcs_continuity, time_weight=opt.gcs_time_weight,
-                          halfspaces=None if cor.floor_planes is None else hs)
-        gcs_info["build_time_s"] = time.perf_counter() - tb
-        traj, result, ts = prob.solve_chain()
-    except Exception as exc:  # Drake errors are statuses
-        return OptimizerOutcome("gcs", "solver_failed", f"GCS raised {type(exc).__name__}: {exc}", 0, ends,
-                                info={**info, "gcs": gcs_info})
-    gcs_info["solve_time_s"] = ts
-    gcs_info["solver_result"] = str(result.get_solution_result())
-    gcs_info["solver"] = str(result.get_solver_id().name())
-    if traj is None:
-        return OptimizerOutcome("gcs", "solver_failed", f"GCS convex restriction failed: "
-                                f"{result.get_solution_result()}", 1, ends, info={**info, "gcs": gcs_info})
     gcs_info["gcs_time_s"] = time.perf_counter() - t0
     # the waypoints: where the curve enters each piece, and the goal
     wp = np.array([traj.segment(k).value(traj.segment(k).start_time()).ravel() * _KM
                    for k in range(traj.get_number_of_segments())] + [np.asarray(scenario.goal, dtype=float)])
-    return _finish_gcs(scenario, traj, limits, opt, v_start, v_end, gcs_info, info, 1, wp)
+    return _finish_gcs(scenario, traj, limits, opt, v_start, v_end, gcs_info, info, len(recs), wp)
 
 
 def reference(scenario, limits: Limits | None = None, time_budget_s: float = 30.0, options: RefineOptions | None = None,

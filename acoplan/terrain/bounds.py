@@ -32,6 +32,16 @@ Raster (bicubic spline)
 :class:`BoundGrid` answers range queries on unions of cells from them: the
 corridor's face-by-face growth asks thousands of them.
 
+First-order tables (``peak_cell_slope_tables``, ``raster_subbox_slope_tables``)
+    add, per cell, rigorous bounds of the height at the cell's centre and of
+    dh/dx, dh/dy over the cell (the peaks: per-peak interval products of the
+    Gaussian factors and their derivatives, summed; the raster: the Bernstein
+    coefficients of the bicubic's partial derivatives on each sub-box). Then
+    ``h - a x - b y <= h(centre) - a xc - b yc + (wx / 2) max |dh/dx - a| +
+    (wy / 2) max |dh/dy - b|`` on the cell (mean value theorem along an
+    axis-parallel path): :meth:`BoundGrid.plane_excess`, the bound a sloped
+    floor needs; with a = b = 0 it also tightens the cell's own (lo, hi).
+
 Every bound carries a rounding allowance (the peaks: ``1e-9`` of
 ``|base| + sum |h_i|``); the tests compare the bounds against dense sampling
 and against scipy's RectBivariateSpline.
@@ -44,7 +54,8 @@ import math
 import numpy as np
 
 __all__ = ["peak_rect_bounds", "peak_height_range", "peak_cell_bounds", "raster_piece_bounds",
-           "raster_height_range", "raster_cell_bounds", "raster_subbox_bounds", "BoundGrid", "bound_grid"]
+           "raster_height_range", "raster_cell_bounds", "raster_subbox_bounds", "peak_cell_slope_tables",
+           "raster_subbox_slope_tables", "BoundGrid", "bound_grid"]
 
 _PEAK_ROUND = 1e-9
 _RASTER_ROUND = 64.0 * 2.0 ** -52
@@ -106,6 +117,77 @@ def peak_cell_bounds(base, peaks, xe, ye):
     lo = (exn * hp) @ eyn.T + (exx * hn) @ eyx.T
     # the matrix product's own rounding is within the allowance (|terms| <= sum |h|)
     return float(base) + lo - e, float(base) + hi + e
+
+
+def _dfactor_range(c, s, a, b):
+    """(min, max) of d/dx exp(-((x - c) / s)^2) = -2 (x - c) / s^2 exp(...) on [a, b]; -> (R, P) each.
+
+    The derivative's extremes on an interval are at its ends or at its critical points
+    x = c -+ s / sqrt(2) (values +- sqrt(2) e^(-1/2) / s) when they lie inside."""
+    a = np.asarray(a, dtype=float)[:, None]
+    b = np.asarray(b, dtype=float)[:, None]
+    c = c[None, :]
+    s = s[None, :]
+
+    def f(x):
+        u = (x - c) / s
+        return -2.0 * u / s * np.exp(-u * u)
+
+    fa, fb = f(a), f(b)
+    mn = np.minimum(fa, fb)
+    mx = np.maximum(fa, fb)
+    top = math.sqrt(2.0) * math.exp(-0.5) / s
+    xp = c - s / math.sqrt(2.0)
+    xm = c + s / math.sqrt(2.0)
+    mx = np.where((a <= xp) & (xp <= b), np.broadcast_to(top, mx.shape), mx)
+    mn = np.where((a <= xm) & (xm <= b), np.broadcast_to(-top, mn.shape), mn)
+    return mn, mx
+
+
+def _interval_dot(h, plo, phi, qlo, qhi):
+    """(lo, hi) tables of sum_k h_k p_k(x_i) q_k(y_j) with p_k in [plo, phi] (nx, P) of any sign and
+    q_k in [qlo, qhi] (ny, P), q >= 0: interval products, each table four matrix products."""
+    hp = np.maximum(h, 0.0)
+    hn = np.minimum(h, 0.0)
+    # max of p q over the box (q >= 0) is phi+ qhi + phi- qlo; min is plo+ qlo + plo- qhi
+    hi = ((np.maximum(phi, 0.0) * hp) @ qhi.T + (np.minimum(phi, 0.0) * hp) @ qlo.T
+          + (np.maximum(plo, 0.0) * hn) @ qlo.T + (np.minimum(plo, 0.0) * hn) @ qhi.T)
+    lo = ((np.maximum(plo, 0.0) * hp) @ qlo.T + (np.minimum(plo, 0.0) * hp) @ qhi.T
+          + (np.maximum(phi, 0.0) * hn) @ qhi.T + (np.minimum(phi, 0.0) * hn) @ qlo.T)
+    return lo, hi
+
+
+def peak_cell_slope_tables(base, peaks, xe, ye):
+    """Per cell of a grid: rigorous bounds of the height at the cell's centre and of dh/dx, dh/dy over
+    the cell, as (mid_lo, mid_hi, gx_lo, gx_hi, gy_lo, gy_hi), each (len(xe) - 1, len(ye) - 1).
+
+    dh/dx = sum_i h_i ex_i'(x) ey_i(y): per peak the product of the derivative factor's interval
+    (:func:`_dfactor_range`) and the (positive) factor's, summed; the centre height is the model
+    evaluated as one matrix product. Each carries a rounding allowance of 1e-9 of its scale."""
+    peaks = np.asarray(peaks, dtype=float).reshape(-1, 5)
+    xe = np.asarray(xe, dtype=float)
+    ye = np.asarray(ye, dtype=float)
+    shape = (len(xe) - 1, len(ye) - 1)
+    e = _peak_allowance(base, peaks)
+    if len(peaks) == 0:
+        z = np.full(shape, float(base))
+        zero = np.zeros(shape)
+        return z - e, z + e, zero, zero, zero, zero
+    xc = 0.5 * (xe[:-1] + xe[1:])
+    yc = 0.5 * (ye[:-1] + ye[1:])
+    h = peaks[:, 2]
+    exc = np.exp(-(((xc[:, None] - peaks[None, :, 0]) / peaks[None, :, 3]) ** 2))
+    eyc = np.exp(-(((yc[:, None] - peaks[None, :, 1]) / peaks[None, :, 4]) ** 2))
+    mid = float(base) + (exc * h) @ eyc.T
+    exn, exx = _factor_range(peaks[:, 0], peaks[:, 3], xe[:-1], xe[1:])
+    eyn, eyx = _factor_range(peaks[:, 1], peaks[:, 4], ye[:-1], ye[1:])
+    dxn, dxx = _dfactor_range(peaks[:, 0], peaks[:, 3], xe[:-1], xe[1:])
+    dyn, dyx = _dfactor_range(peaks[:, 1], peaks[:, 4], ye[:-1], ye[1:])
+    gxl, gxh = _interval_dot(h, dxn, dxx, eyn, eyx)
+    gyl, gyh = _interval_dot(h, dyn, dyx, exn, exx)
+    gyl, gyh = gyl.T, gyh.T
+    eg = _PEAK_ROUND * (float(np.sum(np.abs(h) * 2.0 / np.minimum(peaks[:, 3], peaks[:, 4]))) + 1.0)
+    return mid - e, mid + e, gxl - eg, gxh + eg, gyl - eg, gyh + eg
 
 
 def _branch_and_bound(rects, aux, bound_fn, value_fn, tol, want_max):
@@ -294,6 +376,78 @@ def raster_subbox_bounds(terrain, sub: int = 2):
     return xe, ye, lo, hi
 
 
+_TO_BERN2 = np.array([[1.0, 0.0, 0.0],
+                      [1.0, 0.5, 0.0],
+                      [1.0, 1.0, 1.0]])
+
+
+def raster_subbox_slope_tables(terrain, sub: int = 2, with_bounds: bool = False):
+    """For the sub-boxes of :func:`raster_subbox_bounds`: rigorous bounds of the height at each sub-box's
+    centre and of dh/dx, dh/dy over it (mid_lo, mid_hi, gx_lo, gx_hi, gy_lo, gy_hi), from the bicubic
+    rewritten on the sub-box: its value at (1/2, 1/2), and the Bernstein coefficients of its partial
+    derivatives (degree 2 x 3), scaled by the sub-box's widths; with the same rounding allowance. With the
+    sea surface h = max(spline, 0): the centre bounds are clipped at 0 and the slope ranges of the
+    sub-boxes where the spline can be negative include 0 (h is Lipschitz; its gradient is the spline's
+    or 0 almost everywhere). ``with_bounds``: (xe, ye, lo, hi, tables), the sub-boxes' height bounds of
+    :func:`raster_subbox_bounds` (the same numbers) computed in the same pass."""
+    from .raster import spline_cells
+
+    d = terrain.data
+    cx, cy = np.asarray(d.cx), np.asarray(d.cy)
+    sub = max(int(sub), 1)
+    nx, ny = (len(cx) - 1) * sub, (len(cy) - 1) * sub
+    out = [np.empty((nx, ny)) for _ in range(8)]
+    jy = np.arange(ny)
+    CJ = jy // sub
+    V0 = (jy % sub) / sub
+    half = 0.5 ** np.arange(4)
+    dj = np.arange(1, 4, dtype=float)
+    for i0 in range(0, nx, 64):
+        ix = np.arange(i0, min(nx, i0 + 64))
+        CI = ix // sub
+        U0 = (ix % sub) / sub
+        I, J = np.meshgrid(CI, CJ, indexing="ij")
+        Ua, Va = np.meshgrid(U0, V0, indexing="ij")
+        I, J, Ua, Va = I.ravel(), J.ravel(), Ua.ravel(), Va.ravel()
+        P = spline_cells(d, I, J)
+        # (the widths as raster_piece_bounds computes them, so the bounds are the same numbers)
+        T = _reparam(Ua, (Ua + 1.0 / sub) - Ua) @ P @ _reparam(Va, (Va + 1.0 / sub) - Va).transpose(0, 2, 1)
+        e = _RASTER_ROUND * (np.abs(P).sum(axis=(1, 2)) + np.abs(T).sum(axis=(1, 2)) + 1.0)
+        mid = (T @ half) @ half
+        # d/ds and d/dt of sum T[j, k] s^j t^k on the unit square; metres: / (sub-box width)
+        Ts = T[:, 1:, :] * dj[None, :, None]
+        Tt = T[:, :, 1:] * dj[None, None, :]
+        Bs = _TO_BERN2 @ Ts @ _TO_BERN.T
+        Bt = _TO_BERN @ Tt @ _TO_BERN2.T
+        wx = (cx[I + 1] - cx[I]) / sub
+        wy = (cy[J + 1] - cy[J]) / sub
+        es = 4.0 * e
+        gxl = (Bs.min(axis=(1, 2)) - es) / wx
+        gxh = (Bs.max(axis=(1, 2)) + es) / wx
+        gyl = (Bt.min(axis=(1, 2)) - es) / wy
+        gyh = (Bt.max(axis=(1, 2)) + es) / wy
+        ml, mh = mid - e, mid + e
+        B = _TO_BERN @ T @ _TO_BERN.T
+        blo = B.min(axis=(1, 2)) - e
+        bhi = B.max(axis=(1, 2)) + e
+        if d.sea:
+            wet = blo < 0.0
+            blo, bhi = np.maximum(blo, 0.0), np.maximum(bhi, 0.0)
+            gxl = np.where(wet, np.minimum(gxl, 0.0), gxl)
+            gxh = np.where(wet, np.maximum(gxh, 0.0), gxh)
+            gyl = np.where(wet, np.minimum(gyl, 0.0), gyl)
+            gyh = np.where(wet, np.maximum(gyh, 0.0), gyh)
+            ml, mh = np.maximum(ml, 0.0), np.maximum(mh, 0.0)
+        for k, v in enumerate((ml, mh, gxl, gxh, gyl, gyh, blo, bhi)):
+            out[k][ix] = v.reshape(len(ix), ny)
+    if with_bounds:
+        frac = np.arange(sub) / sub
+        xe = np.concatenate([(cx[:-1, None] + np.diff(cx)[:, None] * frac[None, :]).ravel(), cx[-1:]])
+        ye = np.concatenate([(cy[:-1, None] + np.diff(cy)[:, None] * frac[None, :]).ravel(), cy[-1:]])
+        return xe, ye, out[6], out[7], tuple(out[:6])
+    return tuple(out[:6])
+
+
 def raster_cell_bounds(terrain, xe, ye):
     """(lo, hi) tables of a raster on the cells of any grid: per cell, the extremes of the Bernstein
     bounds of the spline sub-boxes it meets (cells outside the posts meet the border ones)."""
@@ -317,24 +471,94 @@ class BoundGrid:
     the edges counts as the border cell: right for the raster's clamped extension; a peak grid must
     cover every rectangle it is asked about, which :func:`bound_grid` arranges with its margin)."""
 
-    def __init__(self, xe, ye, lo, hi, covers=None):
+    def __init__(self, xe, ye, lo, hi, covers=None, slopes=None):
         self.xe = np.asarray(xe, dtype=float)
         self.ye = np.asarray(ye, dtype=float)
         self.lo = np.asarray(lo, dtype=float)
         self.hi = np.asarray(hi, dtype=float)
         #: (x0, x1, y0, y1) the tables are valid for (None: everywhere, clamped)
         self.covers = covers
+        #: optional first-order tables (mid_lo, mid_hi, gx_lo, gx_hi, gy_lo, gy_hi): rigorous bounds of h at
+        #: each cell's centre and of its partial derivatives over the cell (see :meth:`plane_excess`)
+        self.slopes = None if slopes is None else tuple(np.asarray(t, dtype=float) for t in slopes)
+        if self.slopes is not None:
+            ml, mh, gxl, gxh, gyl, gyh = self.slopes
+            self._xc = 0.5 * (self.xe[:-1] + self.xe[1:])
+            self._yc = 0.5 * (self.ye[:-1] + self.ye[1:])
+            hx = 0.5 * np.diff(self.xe)[:, None]
+            hy = 0.5 * np.diff(self.ye)[None, :]
+            # max(gh - a, a - gl) = |a - gm| + gr with gm, gr the mid-point and half-width of the range:
+            # the a-independent parts are tabled once (+ 1e-6 m for this bound's float arithmetic)
+            self._gmx = 0.5 * (gxh + gxl)
+            self._gmy = 0.5 * (gyh + gyl)
+            rad = hx * (0.5 * (gxh - gxl)) + hy * (0.5 * (gyh - gyl)) + 1e-6
+            self._k_hi = mh + rad
+            self._k_lo = ml - rad
+            self._hx, self._hy = hx, hy
+            # the first-order bound is often the tighter one on steep cells: keep the better of the two
+            n = (len(self.xe) - 2, len(self.ye) - 2)
+            self.hi = np.minimum(self.hi, self.plane_excess(0, n[0], 0, n[1], 0.0, 0.0, upper=True, first_order=True))
+            self.lo = np.maximum(self.lo, self.plane_excess(0, n[0], 0, n[1], 0.0, 0.0, upper=False, first_order=True))
+
+    def plane_excess(self, ia, ib, ja, jb, a: float, b: float, upper: bool = True,
+                     first_order: bool | None = None) -> np.ndarray:
+        """Per cell of [ia..ib] x [ja..jb]: a rigorous upper (``upper``) or lower bound of
+        h(x, y) - a x - b y over the cell.
+
+        Zeroth order: hi - min_cell(a x + b y) (lo - max_cell(...)). First order, with the slope tables:
+        h - l at the centre plus, along each axis, the half-width times the largest |dh/dx - a| over the
+        cell (the mean value theorem along an axis-parallel path from the centre); on a plane close to
+        the terrain's own slope it is much tighter (the zeroth order pays the slope mismatch times the
+        cell's width). ``first_order`` None: the first order when the tables exist (the tables' hi and lo
+        already hold the better of both for a = b = 0), True: only it, False: only the zeroth order."""
+        if first_order is None:
+            first_order = self.slopes is not None
+        if not first_order:
+            xa, xb = self.xe[ia:ib + 1], self.xe[ia + 1:ib + 2]
+            ya, yb = self.ye[ja:jb + 1], self.ye[ja + 1:jb + 2]
+            if upper:
+                return self.hi[ia:ib + 1, ja:jb + 1] - ((a * (xa if a >= 0 else xb))[:, None]
+                                                        + (b * (ya if b >= 0 else yb))[None, :])
+            return self.lo[ia:ib + 1, ja:jb + 1] - ((a * (xb if a >= 0 else xa))[:, None]
+                                                    + (b * (yb if b >= 0 else ya))[None, :])
+        sx, sy = slice(ia, ib + 1), slice(ja, jb + 1)
+        lc = (a * self._xc[sx])[:, None] + (b * self._yc[sy])[None, :]
+        r = self._hx[sx] * np.abs(a - self._gmx[sx, sy])
+        r += self._hy[:, sy] * np.abs(b - self._gmy[sx, sy])
+        if upper:
+            return (self._k_hi[sx, sy] - lc) + r
+        return (self._k_lo[sx, sy] - lc) - r
+
+    def _uniform(self, e):
+        """(origin, step) when the edges are evenly spaced (but for a wider last cell), else None."""
+        d = np.diff(e)
+        if len(d) >= 2 and np.all(np.abs(d[:-1] - d[0]) <= 1e-9 * d[0]) and d[-1] >= d[0] - 1e-9 * d[0]:
+            return float(e[0]), float(d[0])
+        return None
 
     def index_range(self, x0, x1, y0, y1):
+        """(ia, ib, ja, jb): the cells [ia..ib] x [ja..jb] meeting the rectangle (a point outside the edges
+        counts as the border cell). On evenly spaced edges by arithmetic, rounded outwards by a hair (a
+        cell more at an exact edge: every user of the range only gets more conservative), else by
+        bisection."""
         nx, ny = len(self.xe) - 1, len(self.ye) - 1
         if self.covers is not None:
             c = self.covers
             if x0 < c[0] - 1e-9 or x1 > c[1] + 1e-9 or y0 < c[2] - 1e-9 or y1 > c[3] + 1e-9:
                 raise ValueError(f"rectangle {(x0, x1, y0, y1)} outside the bound grid {c}")
-        ia = min(max(int(np.searchsorted(self.xe, x0, side="right")) - 1, 0), nx - 1)
-        ib = min(max(int(np.searchsorted(self.xe, x1, side="left")) - 1, ia), nx - 1)
-        ja = min(max(int(np.searchsorted(self.ye, y0, side="right")) - 1, 0), ny - 1)
-        jb = min(max(int(np.searchsorted(self.ye, y1, side="left")) - 1, ja), ny - 1)
+        if not hasattr(self, "_ux"):
+            self._ux, self._uy = self._uniform(self.xe), self._uniform(self.ye)
+        if self._ux is not None and self._uy is not None:
+            (ox, dx), (oy, dy) = self._ux, self._uy
+            ia = min(max(math.floor((x0 - ox) / dx - 1e-9), 0), nx - 1)
+            ib = min(max(math.ceil((x1 - ox) / dx + 1e-9) - 1, ia), nx - 1)
+            ja = min(max(math.floor((y0 - oy) / dy - 1e-9), 0), ny - 1)
+            jb = min(max(math.ceil((y1 - oy) / dy + 1e-9) - 1, ja), ny - 1)
+            return ia, ib, ja, jb
+        ia = min(max(int(self.xe.searchsorted(x0, side="right")) - 1, 0), nx - 1)
+        ib = min(max(int(self.xe.searchsorted(x1, side="left")) - 1, ia), nx - 1)
+        ja = min(max(int(self.ye.searchsorted(y0, side="right")) - 1, 0), ny - 1)
+        jb = min(max(int(self.ye.searchsorted(y1, side="left")) - 1, ja), ny - 1)
         return ia, ib, ja, jb
 
     def range(self, x0, x1, y0, y1) -> tuple[float, float]:
@@ -360,8 +584,8 @@ def bound_grid(terrain, x0, x1, y0, y1, cell_m: float | None = None) -> BoundGri
         d = terrain.data
         w = float(max(np.diff(np.asarray(d.cx)).max(), np.diff(np.asarray(d.cy)).max()))
         sub = int(np.clip(math.ceil(w / 2.0 / (float(cell_m) if cell_m else 10.0)), 2, 8))
-        xe, ye, lo, hi = raster_subbox_bounds(terrain, sub)
-        return BoundGrid(xe, ye, lo, hi)
+        xe, ye, lo, hi, slopes = raster_subbox_slope_tables(terrain, sub, with_bounds=True)
+        return BoundGrid(xe, ye, lo, hi, slopes=slopes)
     cell = float(cell_m) if cell_m else min(10.0, max(1.0, float(terrain.feature_m) / 40.0))
     nx = max(int(math.ceil((x1 - x0) / cell)), 1)
     ny = max(int(math.ceil((y1 - y0) / cell)), 1)
@@ -369,8 +593,11 @@ def bound_grid(terrain, x0, x1, y0, y1, cell_m: float | None = None) -> BoundGri
     ye = y0 + cell * np.arange(ny + 1)
     xe[-1] = max(xe[-1], x1)
     ye[-1] = max(ye[-1], y1)
+    slopes = None
     if hasattr(terrain, "peaks"):
         lo, hi = peak_cell_bounds(terrain.base_m, terrain.peaks, xe, ye)
+        slopes = peak_cell_slope_tables(terrain.base_m, terrain.peaks, xe, ye)
     else:  # any other kind: its own cell bounds (the interface's generic one: the slope bound)
         lo, hi = terrain.cell_bounds(xe, ye)
-    return BoundGrid(xe, ye, lo, hi, covers=(float(xe[0]), float(xe[-1]), float(ye[0]), float(ye[-1])))
+    return BoundGrid(xe, ye, lo, hi, covers=(float(xe[0]), float(xe[-1]), float(ye[0]), float(ye[-1])),
+                     slopes=slopes)
