@@ -37,12 +37,13 @@ from __future__ import annotations
 import logging
 import os
 import re
+import time
 from collections import OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED
 from dataclasses import dataclass
 
 __all__ = ["SchedulerSpec", "SchedulerError", "SchedulerLost", "WorkerLost", "parse_scheduler", "make_executor",
-           "LocalExecutor", "DaskExecutor", "TaskQueue", "run_task", "worker_setup"]
+           "TaskRequeued", "LocalExecutor", "DaskExecutor", "TaskQueue", "run_task", "worker_setup"]
 
 
 class SchedulerError(Exception):
@@ -55,6 +56,10 @@ class SchedulerLost(Exception):
 
 class WorkerLost(Exception):
     """The worker of a run died (its message says how): the run becomes an error record."""
+
+
+class TaskRequeued(Exception):
+    """The run was queued behind one whose worker died and never started: hand it out again."""
 
 
 @dataclass(frozen=True)
@@ -224,6 +229,9 @@ class LocalExecutor:
     """``--jobs`` worker processes (spawn), one single-worker ProcessPoolExecutor each."""
 
     kind = "local"
+    #: runs in flight per worker process: the second waits in the pool's call queue, so the process
+    #: starts it the moment the first ends instead of after the round trip through the parent
+    depth = 2
 
     def __init__(self, jobs: int, plugins=(), parent_pid: int | None = None):
         self.jobs = int(jobs)
@@ -231,6 +239,9 @@ class LocalExecutor:
         self.parent_pid = os.getpid() if parent_pid is None else parent_pid
         self._pools: dict = {}
         self._slot_of: dict = {}
+        self._pool_of: dict = {}  # future -> the pool it was submitted to
+        self._submitted: dict = {}  # pool -> its futures in submission order (a one-process pool runs them so)
+        self._culprit: dict = {}  # broken pool -> the future that was running when its process died
 
     def describe(self) -> str:
         return f"local process pool, {self.jobs} worker process(es)"
@@ -261,7 +272,10 @@ class LocalExecutor:
         except BrokenProcessPool:  # its process died while idle: a fresh one takes the slot
             self._pools.pop(slot).shutdown(wait=False, cancel_futures=True)
             fut = self._pool(slot).submit(execute, task)
+        pool = self._pools[slot]
         self._slot_of[fut] = slot
+        self._pool_of[fut] = pool
+        self._submitted.setdefault(pool, []).append(fut)
         return fut
 
     def wait(self, handles, timeout=None) -> set:
@@ -273,13 +287,27 @@ class LocalExecutor:
         from concurrent.futures.process import BrokenProcessPool
 
         slot = self._slot_of.pop(handle, None)
+        pool = self._pool_of.pop(handle, None)
         try:
             return handle.result()
         except BrokenProcessPool as exc:
-            pool = self._pools.pop(slot, None)  # a fresh process takes the slot's next task
-            if pool is not None:
-                pool.shutdown(wait=False, cancel_futures=True)
+            if self._pools.get(slot) is pool and pool is not None:  # a fresh process takes the slot's next task
+                self._pools.pop(slot).shutdown(wait=False, cancel_futures=True)
+            order = self._submitted.get(pool, [])
+            if pool not in self._culprit:
+                # the process runs its futures in order: the first that did not end normally was running
+                self._culprit[pool] = next((f for f in order if f.done() and f.exception() is not None), handle)
+            culprit = self._culprit[pool]
+            if handle is not culprit:
+                raise TaskRequeued(f"queued behind a run whose worker process died ({exc})") from None
             raise WorkerLost(f"worker process died ({exc}) while this run was executing") from None
+        finally:
+            order = self._submitted.get(pool)
+            if order is not None and handle in order:
+                order.remove(handle)
+                if not order and self._pools.get(slot) is not pool:  # a dead pool with nothing left to report
+                    self._submitted.pop(pool, None)
+                    self._culprit.pop(pool, None)
 
     def processes(self) -> list:
         return [p for pool in self._pools.values() for p in list(getattr(pool, "_processes", {}).values())]
@@ -296,6 +324,9 @@ class LocalExecutor:
 class DaskExecutor:
     """Runs on a dask.distributed cluster: one it starts (dask-local:N) or one that is running."""
 
+    depth = 2  # runs in flight per worker thread (see LocalExecutor.depth); a dead worker's are rerun
+    slots_ttl_s = 0.5  # how long the worker list is reused before asking the scheduler again
+
     def __init__(self, spec: SchedulerSpec, plugins=(), paths=(), connect_timeout_s: float = 10.0):
         try:
             import distributed
@@ -307,6 +338,7 @@ class DaskExecutor:
         self.cluster = None
         self._token = os.urandom(4).hex()
         self._slot_of: dict = {}
+        self._slots: tuple = (None, [])  # (monotonic time, slots) of the last answer
         self._distributed = distributed
         # paths the workers import (a plugin given as a .py file): absolute, as the workers' cwd may differ
         self.plugins = tuple(os.path.abspath(m) if m.endswith(".py") else m for m in plugins)
@@ -350,11 +382,17 @@ class DaskExecutor:
     def slots(self) -> list[str]:
         if self.client.status not in ("running", "connecting"):
             raise SchedulerLost(f"the dask client is {self.client.status}")
+        t, cached = self._slots
+        now = time.monotonic()
+        if t is not None and now - t < self.slots_ttl_s and cached:
+            return list(cached)
         try:
             n = self.client.nthreads()
         except Exception as exc:
             raise SchedulerLost(f"cannot reach the dask scheduler: {exc}") from None
-        return [f"{addr}#{i}" for addr, k in sorted(n.items()) for i in range(int(k))]
+        out = [f"{addr}#{i}" for addr, k in sorted(n.items()) for i in range(int(k))]
+        self._slots = (now, out)
+        return out
 
     def submit(self, slot: str, task: dict):
         addr = slot.split("#", 1)[0]

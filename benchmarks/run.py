@@ -83,7 +83,7 @@ import socket  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import traceback  # noqa: E402
-from collections import deque  # noqa: E402
+from collections import Counter, deque  # noqa: E402
 from datetime import datetime, timezone  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -622,12 +622,14 @@ class Benchmark:
         """Run the missing tasks: in-process, or on the executor ``make_executor()`` builds
         (benchmarks.executors: the local process pool or a dask cluster).
 
-        At most one task per worker slot is in flight, handed out by world affinity (a worker keeps the
-        worlds it has built). A worker that dies costs the run it had in flight: an error record
-        (retried on the next invocation), and a fresh worker takes its place (dask: the scheduler
-        reruns a dead worker's run elsewhere first).
+        Up to ``executor.depth`` tasks per worker slot are in flight (the next one waits on the worker
+        while the current one runs, so a worker never idles for the round trip to this process), handed
+        out by world affinity (a worker keeps the worlds it has built). A worker that dies costs the run
+        it was executing: an error record (retried on the next invocation); the runs queued behind it
+        are handed out again, and a fresh worker takes its place (dask: the scheduler reruns a dead
+        worker's runs elsewhere first).
         """
-        from .executors import TaskQueue, WorkerLost
+        from .executors import TaskQueue, TaskRequeued, WorkerLost
 
         ready = deque(self.initial_tasks())
         self.executor = make_executor() if make_executor else None
@@ -654,11 +656,10 @@ class Benchmark:
 
                 raise SchedulerLost(f"no dask worker for {NO_WORKER_TIMEOUT_S:g} s")
             live = {TaskQueue.group(s) for s in slots}
-            busy = {slot for _, slot in inflight.values()}
+            load = Counter(slot for _, slot in inflight.values())
+            depth = int(getattr(ex, "depth", 1))
             for slot in slots:
-                if slot in busy:
-                    continue
-                while queue:
+                while queue and load[slot] < depth:
                     # never leave everything idle while tasks remain
                     task = queue.pop_for(slot, live, force=not inflight)
                     if task is None:
@@ -667,8 +668,7 @@ class Benchmark:
                         self._finish(self.store.get(task["key"]), True, queue)
                         continue
                     inflight[ex.submit(slot, task)] = (task, slot)
-                    busy.add(slot)
-                    break
+                    load[slot] += 1
             if not inflight:
                 if queue and not slots:  # a dask cluster with no worker (yet): wait for one
                     time.sleep(0.5)
@@ -677,6 +677,9 @@ class Benchmark:
                 task, _slot = inflight.pop(h)
                 try:
                     rec = ex.result(h)
+                except TaskRequeued:  # it was waiting behind a run whose worker died: not run yet
+                    queue.append(task)
+                    continue
                 except WorkerLost as exc:
                     rec = error_record(task, str(exc))
                 self._finish(rec, False, queue)

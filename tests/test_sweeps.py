@@ -309,6 +309,42 @@ def test_a_local_worker_that_dies_costs_only_its_run(tmp_path):
         ex.close()
 
 
+def test_runs_queued_behind_a_dying_run_are_handed_out_again(tmp_path):
+    """Two runs in flight on one local worker (LocalExecutor.depth): when the process dies in the first,
+    the first is the lost run and the second, which never started, is requeued, in whichever order
+    the results are read; a run that finished before the death keeps its result."""
+    plugin = tmp_path / "crasher.py"
+    plugin.write_text(CRASHER)
+    from acoplan.planning import load_plugin
+
+    load_plugin(str(plugin))
+    assert EX.LocalExecutor.depth >= 2
+    for read_queued_first in (False, True):
+        ex = EX.LocalExecutor(1, plugins=(str(plugin),))
+        try:
+            (s0,) = ex.slots()
+            done = ex.submit(s0, _task("astar", "k0"))
+            crash = ex.submit(s0, _task("crash-now", "k1"))
+            queued = ex.submit(s0, _task("astar", "k2"))
+            ex.wait([done, crash, queued], timeout=120)
+            while not (done.done() and crash.done() and queued.done()):
+                ex.wait([f for f in (done, crash, queued) if not f.done()], timeout=60)
+            first, second = (queued, crash) if read_queued_first else (crash, queued)
+            assert ex.result(done)["status"] == "success"
+            errs = []
+            for h in (first, second):
+                try:
+                    ex.result(h)
+                    errs.append(None)
+                except (EX.WorkerLost, EX.TaskRequeued) as exc:
+                    errs.append(type(exc))
+            kinds = dict(zip((first, second), errs))
+            assert kinds[crash] is EX.WorkerLost and kinds[queued] is EX.TaskRequeued
+            assert ex.result(ex.submit(s0, _task("astar", "k3")))["status"] == "success"  # a fresh process
+        finally:
+            ex.close()
+
+
 @pytest.fixture(scope="module")
 def family_file(tmp_path_factory):
     p = tmp_path_factory.mktemp("fam") / "tiny.toml"
