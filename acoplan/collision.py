@@ -11,12 +11,24 @@ bound reaches the clearance, otherwise it is bisected (down to
 ``resolution_m``, below which an uncertified piece counts as blocked, a
 conservative error of at most resolution_m / 2).
 
+The bound (d(a) + d(b) - L) / 2 only uses that no surface point lies in the ball
+of radius d(a) around a nor in that of radius d(b) around b; the distance from
+the segment to the outside of the two balls' union is a tighter bound of the
+same fact (it also accepts segments that skim the terrain at a steady height).
+
 Exact clearance (a small minimisation per point, see :mod:`acoplan.terrain`)
 costs a few microseconds, so it is computed only where a cheap certified lower
-bound is not enough. The bound is the cone argument: if |grad h| <= G on the
-disc of radius R around the point's foot, the surface there stays under a cone
-of slope G and the distance is at least min(R, gap / sqrt(1 + G^2)) with
-gap = z - h(x, y). G comes from a raster of |grad h| made rigorous by a
+bound is not enough. Segments are first tried with no exact clearance inside
+them at all: the cone bound below, on the vertical gaps of the pieces of a
+bisection (heights only), and exact values only for the short pieces that the
+cone leaves open. That search is made at the clearance plus ``resolution_m``, so
+every segment it accepts is one the plain bisection accepts too; the rest go
+through the plain bisection, and the verdicts are exactly those of the plain
+bisection (see ``_certify_kernel``).
+
+The cheap bound is the cone argument: if |grad h| <= G on the disc of radius R
+around the point's foot, the surface there stays under a cone of slope G and
+the distance is at least min(R, gap / sqrt(1 + G^2)) with gap = z - h(x, y). G comes from a raster of |grad h| made rigorous by a
 Hessian term (see :class:`ClearanceModel`).
 
 A ceiling above ground (``max_agl_m``: z - h(x, y) <= max_agl_m, measured
@@ -106,8 +118,176 @@ def _node_values(data, points, need, prm, gloc, reach, cap):
 
 
 @generic_kernel
-def _certify_one(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap, e, st):
-    """Is segment a[e] -> b[e] free? ``st`` is a (128, 8) work stack of sub-segments."""
+def _two_balls(w0, w1, seg):
+    """A lower bound of the clearance along a segment of length ``seg`` whose ends have clearance
+    at least w0, w1 (>= 0): no surface point lies in either end's ball of that radius, so every
+    point of the segment is at least its distance to the complement of the two balls' union away
+    from the surface. On the axis of the two centres that distance is sqrt(r^2 + (x - xc)^2),
+    with the circle where the spheres meet at xc (radius r), when they do; the 1-Lipschitz
+    bound (w0 + w1 - seg) / 2 is never larger."""
+    if w0 + w1 <= seg:
+        return 0.0
+    if abs(w0 - w1) >= seg:
+        return max(w0, w1) - seg
+    xc = (seg * seg + w0 * w0 - w1 * w1) / (2.0 * seg)
+    r2 = w0 * w0 - xc * xc
+    off = min(max(xc, 0.0), seg) - xc
+    return math.sqrt(max(r2 + off * off, 0.0)) * (1.0 - 1e-12)
+
+
+@generic_kernel
+def _certify_fast(data, a, b, va, vb, exact_ends, clearance, shortcut, floor, lazy, resolution, prm, gloc, reach, cap,
+                  e, st):
+    """Is segment a[e] -> b[e] free? 1: certified free, -1: a point of it is closer than ``floor``
+    (<= clearance) to the surface, 0: undecided. ``st`` is a (128, 12) work stack of sub-segments.
+
+    ``clearance`` is what the 1-Lipschitz bound of the exact values must reach, ``shortcut``
+    (>= clearance) what the other bounds must; with ``lazy`` off, every piece's ends get their
+    exact values (the plain bisection's, see :func:`_certify_kernel`).
+
+    The bisection of the module docstring, with a cheap certified test tried first on every piece:
+    the cone bound on the vertical gaps (heights and the slope raster only, no exact clearance).
+    On a piece of horizontal length l from p0 to p1 whose feet lie within l / 2 of its
+    midpoint's, with G >= |grad h| on the disc of radius l / 2 + clearance around that foot,
+    every point p of the piece has d(p) >= min(clearance, gap(p) / sqrt(1 + G^2)), and the
+    height along it is (G l)-Lipschitz in the piece's parameter t, so
+    h(t) <= min(h0 + G l t, h1 + G l (1 - t)) while z is linear: gap(t) is at least a
+    convex piecewise linear function of t, whose minimum settles the piece when it reaches
+    clearance * sqrt(1 + G^2). The exact clearance of a piece's ends is computed only when
+    that fails on a piece shorter than 0.4 clearance (or whose ends are known already), with
+    the target ``need`` the plain bisection gives that point; a piece is then accepted by the
+    1-Lipschitz bound of the exact values, by their two balls (:func:`_two_balls`), or by
+    exact values and cone together (the exact values cover the parts near the ends, the cone
+    the rest). A point found closer than ``floor`` (exact clearance, or a vertical gap, below
+    it) gives -1; anything else not certified (a point below ``clearance`` but not below
+    ``floor``, a piece uncertified at ``resolution``) gives 0.
+    """
+    length = math.sqrt((b[e, 0] - a[e, 0]) ** 2 + (b[e, 1] - a[e, 1]) ** 2 + (b[e, 2] - a[e, 2]) ** 2)
+    need = clearance + 0.5 * length
+    wa = va[e]
+    wb = vb[e]
+    if not exact_ends:
+        # (one call site of the exact clearance for both ends: each one is compiled in full)
+        for k in range(2):
+            p = a if k == 0 else b
+            if (wa if k == 0 else wb) < need:
+                w = _value_one(data, p[e, 0], p[e, 1], p[e, 2], need, prm, gloc, reach, cap)
+                if k == 0:
+                    wa = w
+                else:
+                    wb = w
+    if wa < floor or wb < floor:
+        return -1
+    if wa < clearance or wb < clearance:
+        return 0
+    if 0.5 * (wa + wb - length) >= clearance or _two_balls(wa, wb, length) >= shortcut:
+        return 1
+    # pieces longer than this are split on the cheap test alone
+    lazy_len = max(resolution, 0.4 * clearance)
+    # explicit stack of sub-segments: start point, end point, their vertical gaps, their
+    # clearance values (nan: not computed yet) and the need to compute them with. The pieces on
+    # the stack are contiguous, in order from the bottom: each one ends where the one above starts.
+    st[0, 0] = a[e, 0]
+    st[0, 1] = a[e, 1]
+    st[0, 2] = a[e, 2]
+    st[0, 3] = b[e, 0]
+    st[0, 4] = b[e, 1]
+    st[0, 5] = b[e, 2]
+    st[0, 6] = a[e, 2] - t_height(data, a[e, 0], a[e, 1])
+    st[0, 7] = b[e, 2] - t_height(data, b[e, 0], b[e, 1])
+    st[0, 8] = wa
+    st[0, 9] = wb
+    st[0, 10] = need
+    st[0, 11] = need
+    top = 1
+    while top > 0:
+        top -= 1
+        x0 = st[top, 0]
+        y0 = st[top, 1]
+        z0 = st[top, 2]
+        x1 = st[top, 3]
+        y1 = st[top, 4]
+        z1 = st[top, 5]
+        g0 = st[top, 6]
+        g1 = st[top, 7]
+        w0 = st[top, 8]
+        w1 = st[top, 9]
+        n1 = st[top, 11]
+        lxy = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)
+        dz = z1 - z0
+        seg = math.sqrt(lxy * lxy + dz * dz)
+        mx = 0.5 * (x0 + x1)
+        my = 0.5 * (y0 + y1)
+        mz = 0.5 * (z0 + z1)
+        # the cheap test: gap(t) >= max(g0 + t (dz - G l), g1 - (1 - t) (dz + G l)), convex in t,
+        # least at t = 0, t = 1 or its kink tk
+        g = _slope_near(mx, my, 0.5 * lxy + shortcut, prm, gloc, reach)
+        gl = g * lxy
+        cone = shortcut * math.sqrt(1.0 + g * g)
+        tk = min(max((g0 - g1 + dz + gl) / (2.0 * gl), 0.0), 1.0) if gl > 0.0 else 0.5
+        if min(g0, g1, max(g0 + tk * (dz - gl), g1 - (1.0 - tk) * (dz + gl))) >= cone:
+            continue
+        if lazy and seg > lazy_len and (math.isnan(w0) or math.isnan(w1)):
+            pass  # split without the exact values
+        else:
+            while math.isnan(w0) or math.isnan(w1):  # (one call site, as above)
+                start = math.isnan(w0)
+                w = _value_one(data, x0 if start else x1, y0 if start else y1, z0 if start else z1,
+                               st[top, 10] if start else n1, prm, gloc, reach, cap)
+                if w < clearance:
+                    return -1 if w < floor else 0
+                if start:
+                    w0 = w
+                    if top > 0:
+                        st[top - 1, 9] = w0  # the piece below ends at this point
+                else:
+                    w1 = w
+            if 0.5 * (w0 + w1 - seg) >= clearance or _two_balls(w0, w1, seg) >= shortcut:
+                continue
+            # the exact values certify [0, ta] and [tb, 1] (1-Lipschitz), the cone the rest
+            ta = (w0 - shortcut) / seg
+            tb = 1.0 - (w1 - shortcut) / seg
+            tc = min(max(tk, ta), tb)
+            if min(max(g0 + ta * (dz - gl), g1 - (1.0 - ta) * (dz + gl)),
+                   max(g0 + tb * (dz - gl), g1 - (1.0 - tb) * (dz + gl)),
+                   max(g0 + tc * (dz - gl), g1 - (1.0 - tc) * (dz + gl))) >= cone:
+                continue
+            if seg <= resolution:
+                return 0
+        if top + 2 > st.shape[0]:
+            return 0
+        gm = mz - t_height(data, mx, my)
+        if gm < clearance:
+            return -1 if gm < floor else 0  # d <= gap
+        nm = clearance + 0.25 * seg
+        st[top, 3] = mx
+        st[top, 4] = my
+        st[top, 5] = mz
+        st[top, 7] = gm
+        st[top, 8] = w0
+        st[top, 9] = math.nan
+        st[top, 11] = nm
+        st[top + 1, 0] = mx
+        st[top + 1, 1] = my
+        st[top + 1, 2] = mz
+        st[top + 1, 3] = x1
+        st[top + 1, 4] = y1
+        st[top + 1, 5] = z1
+        st[top + 1, 6] = gm
+        st[top + 1, 7] = g1
+        st[top + 1, 8] = math.nan
+        st[top + 1, 9] = w1
+        st[top + 1, 10] = nm
+        st[top + 1, 11] = n1
+        top += 2
+    return 1
+
+
+@generic_kernel
+def _certify_exact(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap, e, st):
+    """Is segment a[e] -> b[e] free? The plain bisection of the module docstring on the exact
+    clearance (with one shortcut that leaves its verdicts unchanged); ``st`` is a (128, >= 8)
+    work stack of sub-segments."""
     length = math.sqrt((b[e, 0] - a[e, 0]) ** 2 + (b[e, 1] - a[e, 1]) ** 2 + (b[e, 2] - a[e, 2]) ** 2)
     need = clearance + 0.5 * length
     wa = va[e]
@@ -140,6 +320,10 @@ def _certify_one(data, a, b, va, vb, exact_ends, clearance, resolution, prm, glo
         w1 = st[top, 7]
         seg = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2 + (z1 - z0) ** 2)
         if 0.5 * (w0 + w1 - seg) >= clearance:
+            continue
+        if _two_balls(w0, w1, seg) >= clearance + resolution:
+            # every point of the piece is at least `resolution` clearer than required: the
+            # bisection below would accept it (see _certify_kernel), so it is accepted now
             continue
         if seg <= resolution or top + 2 > st.shape[0]:
             return False
@@ -243,13 +427,37 @@ def _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st):
 
 @generic_kernel(nogil=True)
 def _certify_kernel(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap):
-    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free (and under the ceiling)?"""
+    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free (and under the ceiling)?
+
+    The verdict is that of :func:`_certify_exact`, the plain bisection, found faster: a segment
+    :func:`_certify_fast` certifies at ``clearance + resolution`` is one the plain bisection
+    accepts too (at every point the clearance is at least ``resolution`` above the requirement,
+    so no piece of it is left uncertified at ``resolution``: its ends' values are exact or at
+    least ``clearance`` + half its length), and one where it finds a point closer than
+    ``clearance`` is one the plain bisection rejects (it never accepts a segment that is not
+    free); any other goes through the plain bisection: :func:`_certify_fast` again, without
+    laziness (every piece's ends get their exact values, with the plain bisection's targets,
+    and a piece is accepted when their 1-Lipschitz bound reaches ``clearance``, as there) and
+    with the other bounds asked for ``clearance + resolution`` only: a piece they accept is,
+    by the argument above, one the plain bisection accepts. :func:`_certify_exact`, the plain
+    bisection itself, is kept as the reference (tests), not called: one function compiled
+    for both passes, called from here (every level of compiled calls costs compile time).
+    """
     ne = a.shape[0]
     ok = np.zeros(ne, dtype=np.bool_)
-    st = np.empty((128, 8))
+    st = np.empty((128, 12))
     ceiling = math.isfinite(prm[_P_CEIL])
     for e in range(ne):
-        ok[e] = _certify_one(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap, e, st)
+        margin = clearance + resolution
+        verdict = 0
+        # pass 0: the lazy search at `margin`; pass 1 (when it left the segment undecided): the plain
+        # bisection, with the shortcuts at `margin` that leave its verdicts unchanged (one call site)
+        for plain in range(2):
+            verdict = _certify_fast(data, a, b, va, vb, exact_ends, clearance if plain else margin, margin,
+                                    clearance, plain == 0, resolution, prm, gloc, reach, cap, e, st)
+            if verdict != 0:
+                break
+        ok[e] = verdict > 0
         if ok[e] and ceiling:
             ok[e] = _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st)
     return ok

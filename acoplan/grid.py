@@ -210,6 +210,18 @@ class SearchGraph:
         return csr_matrix((np.concatenate(ww), (np.concatenate(r), np.concatenate(c))), shape=(n + 2, n + 2))
 
 
+def _two_balls(w0: np.ndarray, w1: np.ndarray, length: float) -> np.ndarray:
+    """:func:`acoplan.collision._two_balls` for arrays of end values (>= 0) and one length."""
+    w0 = np.asarray(w0, dtype=float)
+    w1 = np.asarray(w1, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xc = (length * length + w0 * w0 - w1 * w1) / (2.0 * length)
+        off = np.clip(xc, 0.0, length) - xc
+        r = np.sqrt(np.maximum(w0 * w0 - xc * xc + off * off, 0.0)) * (1.0 - 1e-12)
+    r = np.where(np.abs(w0 - w1) >= length, np.maximum(w0, w1) - length, r)
+    return np.where(w0 + w1 <= length, 0.0, r)
+
+
 def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) -> np.ndarray:
     """edge_ok (N, M) for the given directions, every edge certified.
 
@@ -217,7 +229,9 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
     opposite was certified (here or in ``known``: offset tuple -> (nx, ny, nz)
     bool mask of the source nodes, from another graph of the same grid) is
     taken from it; the verdicts are those of certifying it again (the check is
-    symmetric in its two ends)."""
+    symmetric in its two ends). The edges the bound from their ends leaves
+    unsure go to the certified check together, all directions in one call (the
+    threads share out the work better than one direction at a time)."""
     shape = np.array(grid.shape)
     n = grid.n_nodes
     m = len(directions)
@@ -227,6 +241,9 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
     cell = grid.cell_m
     clearance = grid.model.clearance_m
     done: dict = dict(known or {})
+    planned: dict = {}  # offset -> (column, offset, src, dst, sure, unsure, unsure locations), certified here
+    mirrored = []  # (column, offset of the certified opposite, src, dst)
+    columns = {}
     for d, off in enumerate(directions):
         key = tuple(int(v) for v in off)
         # slices of source and destination nodes for this offset
@@ -234,33 +251,59 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
         dst = tuple(slice(max(0, o), s - max(0, -o)) for o, s in zip(off, shape))
         mirror = tuple(-v for v in key)
         if any(abs(o) >= n_ax for o, n_ax in zip(key, grid.shape)):
-            full = np.zeros(grid.shape, dtype=bool)  # a step longer than the grid: no such edge
-        elif key in done:
-            full = done[key]
-        elif mirror in done:
-            full = np.zeros(grid.shape, dtype=bool)
-            full[src] = done[mirror][dst]
+            columns[d] = np.zeros(grid.shape, dtype=bool)  # a step longer than the grid: no such edge
+        elif key in done or key in planned:
+            mirrored.append((d, key, None, None))
+        elif mirror in done or mirror in planned:
+            mirrored.append((d, mirror, src, dst))
         else:
             ok = free[src] & free[dst]
             length = float(np.linalg.norm(off * cell))
-            # the Lipschitz bound from the two ends settles most edges at once
-            sure = ok & (0.5 * (val[src] + val[dst] - length) >= clearance)
+            # the Lipschitz bound from the two ends settles most edges at once; the two ends'
+            # balls many more: where they show the whole edge `resolution` clearer than
+            # required, the certified check is sure to accept it (see collision._certify_kernel)
+            v0 = val[src]
+            v1 = val[dst]
+            sure = ok & (0.5 * (v0 + v1 - length) >= clearance)
+            maybe = ok & ~sure
+            if maybe.any():
+                sure[maybe] = _two_balls(v0[maybe], v1[maybe], length) >= clearance + grid.model.resolution_m
             unsure = ok & ~sure
-            if unsure.any():
-                loc = np.nonzero(unsure)
-                ijk = np.stack(loc, axis=-1) + np.array([s.start for s in src])
-                a = ijk * cell
-                b = (ijk + off) * cell
-                va = val[src][loc]
-                vb = val[dst][loc]
-                res = grid.model.segments_free(a, b, va, vb, exact_ends=True)
-                sure[loc] = res
-            if grid.model.max_agl_m is not None:
-                sure = _under_ceiling(grid, src, off, sure, unsure)
-            full = np.zeros(grid.shape, dtype=bool)
-            full[src] = sure
+            planned[key] = (d, off, src, dst, sure, unsure, np.nonzero(unsure))
+    # the unsure edges of every direction certified here, in one call
+    parts = [(key, loc) for key, (_, _, _, _, _, unsure, loc) in planned.items() if len(loc[0])]
+    if parts:
+        a_all, b_all, va_all, vb_all = [], [], [], []
+        for key, loc in parts:
+            d, off, src, dst, _, _, _ = planned[key]
+            ijk = np.stack(loc, axis=-1) + np.array([s.start for s in src])
+            a_all.append(ijk * cell)
+            b_all.append((ijk + off) * cell)
+            va_all.append(val[src][loc])
+            vb_all.append(val[dst][loc])
+        res = grid.model.segments_free(np.concatenate(a_all), np.concatenate(b_all), np.concatenate(va_all),
+                                       np.concatenate(vb_all), exact_ends=True)
+        at = 0
+        for key, loc in parts:
+            sure = planned[key][4]
+            sure[loc] = res[at:at + len(loc[0])]
+            at += len(loc[0])
+    for key, (d, off, src, dst, sure, unsure, loc) in planned.items():
+        if grid.model.max_agl_m is not None:
+            sure = _under_ceiling(grid, src, off, sure, unsure)
+        full = np.zeros(grid.shape, dtype=bool)
+        full[src] = sure
         done[key] = full
-        edge_ok[:, d] = full.ravel()
+        columns[d] = full
+    for d, key, src, dst in mirrored:
+        if src is None:
+            columns[d] = done[key]
+        else:
+            full = np.zeros(grid.shape, dtype=bool)
+            full[src] = done[key][dst]
+            columns[d] = full
+    for d in range(m):
+        edge_ok[:, d] = columns[d].ravel()
     return edge_ok
 
 
