@@ -222,6 +222,12 @@ def _two_balls(w0: np.ndarray, w1: np.ndarray, length: float) -> np.ndarray:
     return np.where(w0 + w1 <= length, 0.0, r)
 
 
+# unsure edges certified per call of segments_free: enough for the threads to share out evenly, few enough
+# that the endpoint arrays stay small next to the graph (memory must not grow with the batching)
+_CERTIFY_BATCH = 1 << 18
+_PENDING_MAX = 8  # directions waiting for their batch at most
+
+
 def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) -> np.ndarray:
     """edge_ok (N, M) for the given directions, every edge certified.
 
@@ -230,29 +236,66 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
     bool mask of the source nodes, from another graph of the same grid) is
     taken from it; the verdicts are those of certifying it again (the check is
     symmetric in its two ends). The edges the bound from their ends leaves
-    unsure go to the certified check together, all directions in one call (the
-    threads share out the work better than one direction at a time)."""
-    shape = np.array(grid.shape)
+    unsure go to the certified check in batches of several directions (the
+    threads share out the work better than one direction at a time), each
+    batch at most :data:`_CERTIFY_BATCH` edges."""
+    shape = tuple(int(v) for v in grid.shape)
     n = grid.n_nodes
     m = len(directions)
     edge_ok = np.zeros((n, m), dtype=bool)
     free = grid.free
     val = grid.value
     cell = grid.cell_m
-    clearance = grid.model.clearance_m
+    model = grid.model
+    clearance = model.clearance_m
     done: dict = dict(known or {})
-    planned: dict = {}  # offset -> (column, offset, src, dst, sure, unsure, unsure locations), certified here
-    mirrored = []  # (column, offset of the certified opposite, src, dst)
-    columns = {}
+    pending: list = []  # (column, offset, src, sure, unsure, unsure locations) waiting for the certified check
+    n_pending = 0
+    mirrored = []  # (column, offset of the certified one, src, dst or None for the same offset)
+
+    def column(d):  # edge_ok[:, d] as a (nx, ny, nz) view
+        return edge_ok[:, d].reshape(shape)
+
+    def finish(d, off, src, sure, unsure):
+        if model.max_agl_m is not None:
+            sure = _under_ceiling(grid, src, off, sure, unsure)
+        col = column(d)
+        col[src] = sure
+        done[tuple(int(v) for v in off)] = col
+
+    def flush():
+        nonlocal pending, n_pending
+        parts = [p for p in pending if len(p[5][0])]
+        if parts:
+            a_all, b_all, va_all, vb_all = [], [], [], []
+            for d, off, src, _, _, loc in parts:
+                dst = tuple(slice(max(0, o), s_ - max(0, -o)) for o, s_ in zip(off, shape))
+                ijk = np.stack(loc, axis=-1) + np.array([sl.start for sl in src])
+                a_all.append(ijk * cell)
+                b_all.append((ijk + off) * cell)
+                va_all.append(val[src][loc])
+                vb_all.append(val[dst][loc])
+            res = model.segments_free(np.concatenate(a_all), np.concatenate(b_all), np.concatenate(va_all),
+                                      np.concatenate(vb_all), exact_ends=True)
+            at = 0
+            for d, off, src, sure, _, loc in parts:
+                k = len(loc[0])
+                sure[loc] = res[at:at + k]
+                at += k
+        for d, off, src, sure, unsure, _ in pending:
+            finish(d, off, src, sure, unsure)
+        pending, n_pending = [], 0
+
     for d, off in enumerate(directions):
         key = tuple(int(v) for v in off)
         # slices of source and destination nodes for this offset
-        src = tuple(slice(max(0, -o), s - max(0, o)) for o, s in zip(off, shape))
-        dst = tuple(slice(max(0, o), s - max(0, -o)) for o, s in zip(off, shape))
+        src = tuple(slice(max(0, -o), s_ - max(0, o)) for o, s_ in zip(off, shape))
+        dst = tuple(slice(max(0, o), s_ - max(0, -o)) for o, s_ in zip(off, shape))
         mirror = tuple(-v for v in key)
-        if any(abs(o) >= n_ax for o, n_ax in zip(key, grid.shape)):
-            columns[d] = np.zeros(grid.shape, dtype=bool)  # a step longer than the grid: no such edge
-        elif key in done or key in planned:
+        planned = {tuple(int(v) for v in p[1]) for p in pending}
+        if any(abs(o) >= n_ax for o, n_ax in zip(key, shape)):
+            continue  # a step longer than the grid: no such edge (the column stays False)
+        if key in done or key in planned:
             mirrored.append((d, key, None, None))
         elif mirror in done or mirror in planned:
             mirrored.append((d, mirror, src, dst))
@@ -267,43 +310,20 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
             sure = ok & (0.5 * (v0 + v1 - length) >= clearance)
             maybe = ok & ~sure
             if maybe.any():
-                sure[maybe] = _two_balls(v0[maybe], v1[maybe], length) >= clearance + grid.model.resolution_m
+                sure[maybe] = _two_balls(v0[maybe], v1[maybe], length) >= clearance + model.resolution_m
             unsure = ok & ~sure
-            planned[key] = (d, off, src, dst, sure, unsure, np.nonzero(unsure))
-    # the unsure edges of every direction certified here, in one call
-    parts = [(key, loc) for key, (_, _, _, _, _, unsure, loc) in planned.items() if len(loc[0])]
-    if parts:
-        a_all, b_all, va_all, vb_all = [], [], [], []
-        for key, loc in parts:
-            d, off, src, dst, _, _, _ = planned[key]
-            ijk = np.stack(loc, axis=-1) + np.array([s.start for s in src])
-            a_all.append(ijk * cell)
-            b_all.append((ijk + off) * cell)
-            va_all.append(val[src][loc])
-            vb_all.append(val[dst][loc])
-        res = grid.model.segments_free(np.concatenate(a_all), np.concatenate(b_all), np.concatenate(va_all),
-                                       np.concatenate(vb_all), exact_ends=True)
-        at = 0
-        for key, loc in parts:
-            sure = planned[key][4]
-            sure[loc] = res[at:at + len(loc[0])]
-            at += len(loc[0])
-    for key, (d, off, src, dst, sure, unsure, loc) in planned.items():
-        if grid.model.max_agl_m is not None:
-            sure = _under_ceiling(grid, src, off, sure, unsure)
-        full = np.zeros(grid.shape, dtype=bool)
-        full[src] = sure
-        done[key] = full
-        columns[d] = full
+            loc = np.nonzero(unsure)
+            pending.append((d, off, src, sure, unsure, loc))
+            n_pending += len(loc[0])
+            if n_pending >= _CERTIFY_BATCH or len(pending) >= _PENDING_MAX:
+                flush()
+    flush()
     for d, key, src, dst in mirrored:
+        col = column(d)
         if src is None:
-            columns[d] = done[key]
+            col[...] = done[key]
         else:
-            full = np.zeros(grid.shape, dtype=bool)
-            full[src] = done[key][dst]
-            columns[d] = full
-    for d in range(m):
-        edge_ok[:, d] = columns[d].ravel()
+            col[src] = done[key][dst]
     return edge_ok
 
 
