@@ -363,54 +363,30 @@ def select_best(runner, worlds, seeds, log=print, p_max: float = 0.05, max_time_
     affords. Every step's limit is the time of the candidate colony against aco-proposed's.
     """
     cur, steps = forward_selection(runner, worlds, seeds, log, p_max, max_time_ratio, groups=RULE_GROUPS)
-    base_recs = runner.many(worlds, cur, seeds)
-    base_mean = _summary(base_recs)["mean"]
-    from acoplan import aco
-
-    rnd = steps[-1]["round"]
-    cands = []
-    for order, (label, changes) in enumerate(OPTION_GROUPS["tube"].items()):
-        cfg = dataclasses.replace(cur, **changes)
-        recs = runner.many(worlds, cfg, seeds)
-        s = _summary(recs)
-        p = paired_test([x["ratio"] for x in recs], [x["ratio"] for x in base_recs], "less")
-        better = p < p_max and s["mean"] < base_mean
-        tr = paired_time_ratio(worlds[:5], cfg, aco.PROPOSED, seeds[:1]) if better else float("nan")
-        if abs(tr - max_time_ratio) <= 0.15 * max_time_ratio:
-            tr = paired_time_ratio(worlds, cfg, aco.PROPOSED, seeds[:1], repeats=2)
-        cands.append({"group": "tube", "option": label, "cfg": cfg, "recs": recs, "p": p, "time_ratio": tr,
-                      "order": order, **s})
-    ok = [c for c in cands if c["p"] < p_max and c["time_ratio"] <= max_time_ratio and c["mean"] < base_mean]
-    table = [{k: c[k] for k in ("group", "option", "mean", "median", "max", "iteration", "p", "time_ratio")}
-             for c in sorted(cands, key=lambda c: c["mean"])]
-    rnd += 1
-    if not ok:
-        steps.append({"round": rnd, "stage": "tube", "option": None, "accepted": False, "candidates": table})
-        log(f"  round {rnd} (tube): no radius improves significantly within the time limit")
+    cur, tube = forward_selection(runner, worlds, seeds, log, p_max, max_time_ratio, groups=("tube",), start=cur,
+                                  first_round=steps[-1]["round"] + 1, stage="tube", max_rounds=1)
+    steps += tube[1:]
+    if not steps[-1]["accepted"]:
         return cur, steps
-    m_best = min(c["mean"] for c in ok)
-    win = min((c for c in ok if c["mean"] <= m_best + 1e-12), key=lambda c: c["order"])
-    steps.append({"round": rnd, "stage": "tube", "option": f"tube: {win['option']}", "accepted": True,
-                  "candidates": table, **{k: win[k] for k in ("mean", "median", "q25", "q75", "max", "iteration",
-                                                              "time_s", "p", "time_ratio")}})
-    log(f"  round {rnd} (tube): + {win['option']}  mean {win['mean']:.4f}  median {win['median']:.4f}"
-        f"  p {win['p']:.2g}  time x{win['time_ratio']:.2f}")
     cur, more = forward_selection(runner, worlds, seeds, log, p_max, max_time_ratio, groups=RULE_GROUPS,
-                                  start=win["cfg"], first_round=rnd + 1)
+                                  start=cur, first_round=steps[-1]["round"] + 1)
     return cur, steps + more[1:]
 
 
 def forward_selection(runner, worlds, seeds, log=print, p_max: float = 0.05, max_time_ratio: float = 2.0,
-                      groups=None, start=None, first_round: int = 1):
+                      groups=None, start=None, first_round: int = 1, stage: str | None = None,
+                      max_rounds: int | None = None):
     """Forward selection of options (:data:`OPTION_GROUPS`, or only ``groups``) from aco-proposed (or
-    ``start``) on ``worlds``: (config, steps); steps[0] is the starting colony."""
+    ``start``) on ``worlds``, at most ``max_rounds`` rounds: (config, steps); steps[0] is the starting
+    colony, every step is labelled ``stage``."""
     from acoplan import aco
 
     ref = aco.PROPOSED
     cur = dataclasses.replace(aco.PROPOSED if start is None else start, name="aco-best")
     cur_recs = runner.many(worlds, cur, seeds)
     taken: dict[str, str] = {}
-    stage = "rules" if groups is not None else "all"
+    if stage is None:
+        stage = "rules" if groups is not None else "all"
     steps = [{"round": first_round - 1, "stage": stage, "option": "aco-proposed" if start is None else "start",
               **_summary(cur_recs), "p": None, "time_ratio": 1.0, "accepted": True, "candidates": []}]
     if start is None:
@@ -459,6 +435,8 @@ def forward_selection(runner, worlds, seeds, log=print, p_max: float = 0.05, max
                                                                      "iteration", "time_s", "p", "time_ratio")}})
         log(f"  round {rnd}: + {win['group']}: {win['option']}  mean {win['mean']:.4f}  median {win['median']:.4f}"
             f"  p {win['p']:.2g}  time x{win['time_ratio']:.2f}")
+        if max_rounds is not None and rnd - first_round + 1 >= max_rounds:
+            break
     return cur, steps
 
 

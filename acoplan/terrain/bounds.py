@@ -348,6 +348,20 @@ def raster_height_range(terrain, x0, x1, y0, y1, tol_m: float = 0.5) -> tuple[fl
             _branch_and_bound(rects, cells, bound_fn, value_fn, tol, True))
 
 
+def _subbox_blocks(nx: int, ny: int, sub: int, rows: int = 64):
+    """The raster's sub-boxes (``sub`` x ``sub`` per spline cell) in blocks of ``rows`` sub-box rows:
+    (row indices, then per sub-box of the block, raveled: cell i, cell j, and the sub-box's lower
+    corner u, v in the cell's unit square)."""
+    jy = np.arange(ny)
+    CJ = jy // sub
+    V0 = (jy % sub) / sub
+    for i0 in range(0, nx, rows):
+        ix = np.arange(i0, min(nx, i0 + rows))
+        I, J = np.meshgrid(ix // sub, CJ, indexing="ij")
+        Ua, Va = np.meshgrid((ix % sub) / sub, V0, indexing="ij")
+        yield ix, I.ravel(), J.ravel(), Ua.ravel(), Va.ravel()
+
+
 def raster_subbox_bounds(terrain, sub: int = 2):
     """(x edges, y edges, lo, hi): the spline cells split ``sub`` x ``sub``, with the Bernstein bounds of
     each sub-box (the natural bound grid of a raster)."""
@@ -360,17 +374,8 @@ def raster_subbox_bounds(terrain, sub: int = 2):
     nx, ny = len(xe) - 1, len(ye) - 1
     lo = np.empty((nx, ny))
     hi = np.empty((nx, ny))
-    jy = np.arange(ny)
-    CJ = jy // sub
-    V0 = (jy % sub) / sub
-    for i0 in range(0, nx, 64):
-        ix = np.arange(i0, min(nx, i0 + 64))
-        CI = ix // sub
-        U0 = (ix % sub) / sub
-        I, J = np.meshgrid(CI, CJ, indexing="ij")
-        Ua, Va = np.meshgrid(U0, V0, indexing="ij")
-        l, h = raster_piece_bounds(terrain, I.ravel(), J.ravel(), Ua.ravel(), Ua.ravel() + 1.0 / sub,
-                                   Va.ravel(), Va.ravel() + 1.0 / sub)
+    for ix, I, J, Ua, Va in _subbox_blocks(nx, ny, sub):
+        l, h = raster_piece_bounds(terrain, I, J, Ua, Ua + 1.0 / sub, Va, Va + 1.0 / sub)
         lo[ix] = l.reshape(len(ix), ny)
         hi[ix] = h.reshape(len(ix), ny)
     return xe, ye, lo, hi
@@ -397,18 +402,9 @@ def raster_subbox_slope_tables(terrain, sub: int = 2, with_bounds: bool = False)
     sub = max(int(sub), 1)
     nx, ny = (len(cx) - 1) * sub, (len(cy) - 1) * sub
     out = [np.empty((nx, ny)) for _ in range(8)]
-    jy = np.arange(ny)
-    CJ = jy // sub
-    V0 = (jy % sub) / sub
     half = 0.5 ** np.arange(4)
     dj = np.arange(1, 4, dtype=float)
-    for i0 in range(0, nx, 64):
-        ix = np.arange(i0, min(nx, i0 + 64))
-        CI = ix // sub
-        U0 = (ix % sub) / sub
-        I, J = np.meshgrid(CI, CJ, indexing="ij")
-        Ua, Va = np.meshgrid(U0, V0, indexing="ij")
-        I, J, Ua, Va = I.ravel(), J.ravel(), Ua.ravel(), Va.ravel()
+    for ix, I, J, Ua, Va in _subbox_blocks(nx, ny, sub):
         P = spline_cells(d, I, J)
         # (the widths as raster_piece_bounds computes them, so the bounds are the same numbers)
         T = _reparam(Ua, (Ua + 1.0 / sub) - Ua) @ P @ _reparam(Va, (Va + 1.0 / sub) - Va).transpose(0, 2, 1)
