@@ -614,7 +614,7 @@ def _alive_kernel(edge_ok, offsets, goal_nodes):
     return alive
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _roulette(cand, w, cnt, mx):
     """Eq.1's draw: candidate c with probability exp(w[c] - mx) / sum (w holds log-weights; overwritten)."""
     tot = 0.0
@@ -630,7 +630,7 @@ def _roulette(cand, w, cnt, mx):
     return cand[cnt - 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _local_update(ltau, node, G, varsigma, tau0, bounds, bset, llo, lo, hi):
     """Eq.10 on ``node``, tau kept as log(tau) - G (with the MMAS bounds when they are on)."""
     if bounds:
@@ -644,7 +644,7 @@ def _local_update(ltau, node, G, varsigma, tau0, bounds, bset, llo, lo, hi):
         ltau[node] = math.log((1.0 - varsigma) * tv + varsigma * tau0) - G
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _choose(cand, w, cnt, mx, q0):
     """ACS's pseudo-random-proportional rule: with probability q0 the largest weight (first of ties), else Eq.1.
 
@@ -703,7 +703,7 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
     lg_default = math.log1p(-rho_default)
     peak = psi / (math.sqrt(2.0 * math.pi) * sigma)
     # MMAS bounds: set once an ant has finished; the lower one is applied on reading (see run_aco)
-    bset = False
+    bset = np.bool_(False)  # (not a literal: one compiled _local_update)
     lo = 0.0
     hi = np.inf
     tube = tube_r > 0 and layered
@@ -725,7 +725,7 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
         for a in range(n_ants):
             stamp += 1
             # --- the start step: choose among the nodes joined to the start
-            cnt = 0
+            cnt = np.int64(0)  # (not the literal 0: one compiled _choose, see astar's heap)
             mx = -np.inf
             for t in range(start_nodes.shape[0]):
                 s = start_nodes[t]
@@ -771,14 +771,18 @@ def _colony(edge_ok, offsets, directions, dir_len, shape, cell, start, goal,
                     # give it a row of the compact cache (grown by doubling)
                     if used[0] == table.shape[0]:
                         grown = np.empty((2 * table.shape[0], nm))
-                        grown[:used[0]] = table[:used[0]]
+                        # (element loops, not a slice copy: numba's slice assignment compiles a
+                        # shape-mismatch message formatter, some 2.5 s of a cold first call)
+                        for r in range(used[0]):
+                            for c in range(nm):
+                                grown[r, c] = table[r, c]
                         table = grown
                     slot[cur] = used[0]
                     used[0] += 1
                     _fill_node(cur, edge_ok, offsets, directions, dir_len, shape, cell, goal, kind,
                                chi_eps, dmin, heading, table[slot[cur]], theta_buf)
                 row = slot[cur]
-                cnt = 0
+                cnt = np.int64(0)
                 mx = -np.inf
                 for m in range(nm):
                     if not edge_ok[cur, m]:

@@ -50,13 +50,13 @@ from .planning import PlanResult, PlanStatus, _no_path, register_planner
 __all__ = ["astar_nodes"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _before(fa, ga, fb, gb):
     """Heap order: smaller f first, ties towards larger g."""
     return fa < fb or (fa == fb and ga > gb)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sift_up(hf, hg, hn, hpos, p, f, g, v):
     """Place (f, g, v) at slot p or above (p is a hole: the heap's end or v's old slot)."""
     while p > 0:
@@ -76,7 +76,7 @@ def _sift_up(hf, hg, hn, hpos, p, f, g, v):
     hpos[v] = p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sift_down(hf, hg, hn, hpos, size, p, f, g, v):
     """Place (f, g, v) at hole p or below, in a heap of ``size`` entries."""
     while True:
@@ -101,7 +101,7 @@ def _sift_down(hf, hg, hn, hpos, size, p, f, g, v):
     hpos[v] = p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _decrease(hf, hg, hn, hpos, size, p, f, g, v):
     """Give v (at slot p) the key (f, g) with a smaller g.
 
@@ -114,7 +114,7 @@ def _decrease(hf, hg, hn, hpos, size, p, f, g, v):
         _sift_up(hf, hg, hn, hpos, p, f, g, v)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _octile(dx, dy, dz):
     a = abs(dx)
     b = abs(dy)
@@ -128,7 +128,7 @@ def _octile(dx, dy, dz):
     return (a - b) + 1.4142135623730951 * (b - c) + 1.7320508075688772 * c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _heuristic(dx, dy, dz, c0, octile, kappa):
     """h of a node at (dx, dy, dz) metres from the goal."""
     if octile:
@@ -157,7 +157,7 @@ def _astar_kernel(edge_ok, offsets, directions, dir_len, shape, cell, start_node
     hn = np.empty_like(parent)
     hf = np.empty(n + 1)
     hg = np.empty(n + 1)
-    size = 0
+    size = np.int64(0)  # (not the literal 0: one compiled specialisation of the heap helpers)
     c0 = cell[0]
     c1 = cell[1]
     c2 = cell[2]
@@ -182,7 +182,7 @@ def _astar_kernel(edge_ok, offsets, directions, dir_len, shape, cell, start_node
         k = s % nz
         f = g + weight * _heuristic(i * c0 - gx, j * c1 - gy, k * c2 - gz, c0, octile, kappa)
         if st & 1:
-            _decrease(hf, hg, hn, hpos, size, hpos[s], f, g, s)
+            _decrease(hf, hg, hn, hpos, size, np.int64(hpos[s]), f, g, s)
         else:
             state[s] = st | 1
             size += 1
@@ -190,12 +190,12 @@ def _astar_kernel(edge_ok, offsets, directions, dir_len, shape, cell, start_node
     expanded = 0
     found = False
     while size > 0:
-        u = hn[0]
+        u = np.int64(hn[0])
         g = hg[0]
         size -= 1
         if size > 0:
             # the last entry goes down from the root's hole
-            _sift_down(hf, hg, hn, hpos, size, 0, hf[size], hg[size], hn[size])
+            _sift_down(hf, hg, hn, hpos, size, np.int64(0), hf[size], hg[size], np.int64(hn[size]))
         if u == sink:
             found = True
             break
@@ -212,7 +212,7 @@ def _astar_kernel(edge_ok, offsets, directions, dir_len, shape, cell, start_node
                     gval[sink] = ng
                     parent[sink] = u
                     if ss & 1:
-                        _decrease(hf, hg, hn, hpos, size, hpos[sink], ng, ng, sink)
+                        _decrease(hf, hg, hn, hpos, size, np.int64(hpos[sink]), ng, ng, sink)
                     else:
                         state[sink] = ss | 1
                         size += 1
@@ -238,7 +238,7 @@ def _astar_kernel(edge_ok, offsets, directions, dir_len, shape, cell, start_node
             parent[v] = u
             h = _heuristic((ui + di[m]) * c0 - gx, (uj + dj[m]) * c1 - gy, (uk + dk[m]) * c2 - gz, c0, octile, kappa)
             if sv & 1:
-                _decrease(hf, hg, hn, hpos, size, hpos[v], ng + weight * h, ng, v)  # v's slot is the hole
+                _decrease(hf, hg, hn, hpos, size, np.int64(hpos[v]), ng + weight * h, ng, v)  # v's slot is the hole
             else:
                 state[v] = sv | 1
                 size += 1

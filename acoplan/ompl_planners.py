@@ -201,7 +201,9 @@ def _segment_free(ax, ay, az, bx, by, bz, data, box, prm, gloc, reach, cap):
     b[0, 2] = bz
     va = np.full(1, -np.inf)
     vb = np.full(1, -np.inf)
-    ok = _certify_kernel(data, a, b, va, vb, False, box[0], box[1], prm, gloc, reach, cap)
+    # exact_ends is False, typed as a run-time bool (box[0], the clearance, is never negative): a
+    # literal False would compile a second specialisation of the whole certification chain
+    ok = _certify_kernel(data, a, b, va, vb, box[0] < 0.0, box[0], box[1], prm, gloc, reach, cap)
     return ok[0]
 
 

@@ -972,7 +972,10 @@ class Scenario:
         gap = float(self.terrain.vertical_gap(p)[0])
         if gap < 0:
             return [f"{list(pt)} is {-gap:.1f} m under the terrain surface (terrain height {p[2] - gap:.1f} m there)"]
-        clr = float(self.terrain.clearance(p, cap_m=max(2 * self.clearance_m, 1.0))[0])
+        if self._surely_clear(p, gap):
+            clr = math.inf
+        else:
+            clr = float(self.terrain.clearance(p, cap_m=max(2 * self.clearance_m, 1.0))[0])
         if clr < self.clearance_m:
             return [f"{list(pt)} is {clr:.1f} m from the terrain, closer than mission.clearance_m = "
                     f"{self.clearance_m} by {self.clearance_m - clr:.1f} m"]
@@ -981,6 +984,17 @@ class Scenario:
             return [f"{list(pt)} is {gap:.1f} m above the ground, over the ceiling vehicle.max_agl_m = "
                     f"{ceiling:g} m by {gap - ceiling:.1f} m (terrain height {p[2] - gap:.1f} m there)"]
         return []
+
+    def _surely_clear(self, p, gap: float) -> bool:
+        """Is the point certainly clear of the terrain by a rigorous height bound alone (no exact
+        clearance, so loading a scenario compiles no clearance kernel)? A surface point within
+        ``clearance_m`` horizontally is no higher than the height bound over the square of that
+        half-width, one farther away is farther than ``clearance_m``."""
+        c = float(self.clearance_m)
+        if c <= 0.0:
+            return gap >= 0.0
+        _, hi = self.terrain.height_range(p[0] - c, p[0] + c, p[1] - c, p[1] + c)
+        return math.isfinite(hi) and float(p[2]) - hi >= c
 
     def validate(self) -> None:
         """Check start and goal: inside the world and clear of the terrain.

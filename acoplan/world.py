@@ -37,6 +37,20 @@ DEFAULT_MAX_NODES = 20_000_000
 BYTES_PER_NODE = 8 + 1 + 26 + 25
 
 
+_WARMUP_CHECKED = False
+
+
+def _background_warmup() -> None:
+    """On the first world of a process: with a cold kernel cache, compile the rest in the background
+    while this process compiles what it calls (acoplan.warmup)."""
+    global _WARMUP_CHECKED
+    if not _WARMUP_CHECKED:
+        _WARMUP_CHECKED = True
+        from .warmup import start_background
+
+        start_background()
+
+
 class World:
     """Terrain, clearance model, grid and graph cores of one world, built lazily and once.
 
@@ -62,6 +76,7 @@ class World:
             raise TypeError(f"World needs a Scenario, got {type(scenario).__name__}")
         if isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer)) or max_nodes < 1:
             raise ValueError(f"max_nodes must be a positive integer, got {max_nodes!r}")
+        _background_warmup()
         self.scenario = scenario
         self.terrain = scenario.terrain
         self.size_m = np.array(scenario.world.size_m, dtype=float)

@@ -806,13 +806,39 @@ def warmup(log=print, cold: bool = True) -> dict:
         return dict(cold=None, cached=_run_worker(["warmup"]))
     tmp = Path(tempfile.mkdtemp(prefix="perf_numba_cache_"))
     try:
+        from acoplan.warmup import wait_background
+
         log("  warm-up: fresh process, empty numba cache (compiles everything) ...")
         cold_r = _run_worker(["warmup"], {"NUMBA_CACHE_DIR": str(tmp)})
+        # the background warm-up the cold process started (acoplan.warmup) must not share the
+        # machine with the next measurement
+        w = time.perf_counter()
+        wait_background(cache_dir=tmp)
+        cold_r["background_after_s"] = time.perf_counter() - w
+        cold_r["background_warm"] = is_warm_in(tmp)
         log("  warm-up: fresh process, numba cache filled ...")
         cached = _run_worker(["warmup"], {"NUMBA_CACHE_DIR": str(tmp)})
+        tmp2 = Path(tempfile.mkdtemp(prefix="perf_numba_cache_"))
+        try:
+            log("  warm-up: python -m acoplan.warmup on an empty numba cache ...")
+            env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp2))
+            w = time.perf_counter()
+            p = subprocess.run([sys.executable, "-m", "acoplan.warmup"], env=env, capture_output=True, text=True,
+                               timeout=900)
+            cold_r["warmup_cli_s"] = time.perf_counter() - w if p.returncode == 0 else None
+        finally:
+            shutil.rmtree(tmp2, ignore_errors=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return dict(cold=cold_r, cached=cached)
+
+
+def is_warm_in(cache_dir: Path) -> bool:
+    """acoplan.warmup.is_warm for another NUMBA_CACHE_DIR (in a fresh process: it reads the env)."""
+    p = subprocess.run([sys.executable, "-c", "import acoplan.warmup as w, sys; sys.exit(0 if w.is_warm() else 1)"],
+                       env=dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), ACOPLAN_BACKGROUND_WARMUP="0"),
+                       capture_output=True, timeout=120)
+    return p.returncode == 0
 
 
 def mainjob(log=print) -> dict:
@@ -838,6 +864,7 @@ GOAL_BUILD_100_S = 0.3
 GOAL_BUILD_50_S = 2.0
 GOAL_WARM_FIRST_ASTAR_S = 1.5
 GOAL_COLD_FIRST_ASTAR_S = 10.0
+GOAL_COLD_RATIO = 3.0  # the first plan with an empty numba cache against the same in a warm one
 GOAL_MAINJOB_S = 120.0
 
 
@@ -957,6 +984,18 @@ def goals(data: dict) -> list[tuple[str, str, str, str]]:
                      f"import {api['import_s']:.2f}, load {api['load_s']:.2f}, first A* {api['first_astar_s']:.2f}, "
                      f"then first aco-proposed {api['first_aco_s']:.2f}, A* from a new start "
                      f"{api['astar_new_start_s']:.3f} s"))
+    apis = {k: (wu.get(k) or {}).get("api") for k in ("cached", "cold")}
+    if apis["cached"] and apis["cold"]:
+        tot = {k: a["import_s"] + a["load_s"] + a["first_astar_s"] for k, a in apis.items()}
+        ratio = tot["cold"] / tot["cached"]
+        cold = wu["cold"]
+        note = (f"cold {tot['cold']:.2f} s / warm {tot['cached']:.2f} s; the background warm-up the cold "
+                f"process started finished {cold.get('background_after_s', float('nan')):.1f} s after it ended")
+        if cold.get("warmup_cli_s"):
+            note += f"; python -m acoplan.warmup on an empty cache: {cold['warmup_cli_s']:.1f} s"
+        rows.append((f"first plan in a fresh install <= {GOAL_COLD_RATIO:g}x the warm one (import + load + first A*)",
+                     f"{ratio:.1f}x", "met" if ratio <= GOAL_COLD_RATIO else f"NOT met (gap {ratio / GOAL_COLD_RATIO:.1f}x)",
+                     note))
     mj = data.get("mainjob")
     if mj:
         rows.append((f"main job (benchmarks.run simple complex) cold <= {GOAL_MAINJOB_S:g} s",

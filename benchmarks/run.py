@@ -900,6 +900,19 @@ def ompl_note(args) -> str | None:
     return text
 
 
+def _compile_first(jobs: int) -> None:
+    """With a cold kernel cache, compile every kernel once, in parallel parts (acoplan.warmup), before
+    the workers start: otherwise each worker compiles every kernel it meets, the same ones at the
+    same time, and its first runs' times include the compilation."""
+    from acoplan.warmup import is_warm, wait_background, warm_up
+
+    wait_background()
+    if not is_warm():
+        print("compiling acoplan's kernels first (an empty numba cache) ...", file=sys.stderr, flush=True)
+        t = warm_up(log=lambda _line: None, jobs=max(1, min(int(jobs), 2)))
+        print(f"compiled in {t:.1f} s", file=sys.stderr, flush=True)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     t_start = time.time()  # temporary files of the atomic writer older than this are stale
@@ -1039,6 +1052,8 @@ def main(argv=None) -> int:
         from .executors import make_executor as _make_executor
 
         spec = args.scheduler_spec
+        if total and spec.kind in ("local", "dask-local"):
+            _compile_first(args.jobs)
         try:
             executor = _make_executor(spec, args.jobs, tuple(args.plugin),
                                       paths=[r.path for r in refs] + [m for m in args.plugin if m.endswith(".py")],

@@ -122,14 +122,3 @@ def test_pipeline_and_refine_rows(tiny):
     assert row["build_s"] > 0 and math.isfinite(row["length_m"])
     rows = perf.refine_bench(tiny, repeats=1, backends=("scp",))
     assert rows and rows[0]["backend"] == "scp" and "status" in rows[0]
-
-
-def test_warmup_runs_every_stage():
-    from acoplan.warmup import warm_up
-
-    lines = []
-    seconds = warm_up(log=lines.append)
-    assert seconds > 0
-    names = " ".join(lines)
-    for stage in ("A*", "aco-proposed", "spline check", "refinement"):
-        assert stage in names

@@ -205,7 +205,8 @@ def _surface_foot(base, all_peaks, px, py, pz, radius, n_stencil):
     spacing = 2.0 * radius / (n - 1)
     best, bu, bv = _best_sample(base, peaks, px, py, pz, px - radius, py - radius, 2.0 * radius, 2.0 * radius, n, n,
                                 ex, ey)
-    u, v, f = _newton(base, peaks, px, py, pz, bu, bv, best, 8, False)
+    # (np.int64 / np.bool_: run-time values, so both calls share one compiled _newton, not one per literal)
+    u, v, f = _newton(base, peaks, px, py, pz, bu, bv, best, np.int64(8), np.bool_(False))
     # Peaks the stencil cannot resolve (spacing > width / 8) get a patch of their
     # own at that relative fineness, over the part of the disc where they add
     # more than _PATCH_EPS_M; Newton runs from each patch's best sample too.
@@ -227,11 +228,13 @@ def _surface_foot(base, all_peaks, px, py, pz, radius, n_stencil):
         ny = min(_PATCH_MAX, int(math.ceil((y1 - y0) / sty)) + 1)
         nx = max(nx, 2)
         ny = max(ny, 2)
-        local = peaks[_prune(peaks, x0, x1, y0, y1, 0.0)]
+        # (pruned from all_peaks, the same rows in the same order as from peaks: one compiled _prune)
+        local = all_peaks[_prune(all_peaks, x0, x1, y0, y1, 0.0)]
         pex = np.empty((nx, local.shape[0]))
         pey = np.empty((ny, local.shape[0]))
         pb, pu, pv = _best_sample(base, local, px, py, pz, x0, y0, x1 - x0, y1 - y0, nx, ny, pex, pey)
-        qu, qv, qf = _newton(base, peaks, px, py, pz, pu, pv, _height_sq(base, peaks, px, py, pz, pu, pv), 200, True)
+        qu, qv, qf = _newton(base, peaks, px, py, pz, pu, pv, _height_sq(base, peaks, px, py, pz, pu, pv),
+                             np.int64(200), np.bool_(True))
         # only a clearly better basin replaces the stencil's answer (the same minimum found
         # twice must not move the value by rounding)
         if qf < f * (1.0 - 1e-9):
@@ -296,7 +299,10 @@ class PeakTerrain(TerrainModel):
         arr = np.asarray(peaks, dtype=np.float64).reshape(-1, 5)
         self.peaks = np.ascontiguousarray(arr)
         self.peaks.setflags(write=False)
-        self.data = PeakData(self.base_m, self.peaks)
+        # the kernels get a writable copy: the pruned peak arrays inside them are writable, and one
+        # array type for both compiles every primitive once instead of once per type (a cold first
+        # plan's compile time); self.peaks stays read-only, the terrain's identity
+        self.data = PeakData(self.base_m, self.peaks.copy())
 
     @property
     def key(self) -> tuple:

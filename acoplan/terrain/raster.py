@@ -698,8 +698,10 @@ def _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, clip, cu
     lo_y = py - radius
     hi_y = py + radius
     if not clip:
-        u, v, f, _a, _b = _newton(cx, cy, mx, my, coef, dx, dy, -1, -1, False, False, px, py, pz, lo_x, hi_x,
-                                  lo_y, hi_y, px, py, 12)
+        # (run-time values, not literals: every literal argument compiles its own specialisation of the
+        # whole call chain below, seconds of a cold first call)
+        u, v, f, _a, _b = _newton(cx, cy, mx, my, coef, dx, dy, np.int64(-1), np.int64(-1), np.bool_(False),
+                                  np.bool_(False), px, py, pz, lo_x, hi_x, lo_y, hi_y, px, py, np.int64(12))
         if f < best:
             best = f
             bu = u
@@ -729,8 +731,8 @@ def _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, clip, cu
     heap = hf[0]
     free = hf[1]
     nfree = 0
-    used = 0
-    nheap = 0
+    used = np.int64(0)  # (not literals: see _newton's first call)
+    nheap = np.int64(0)
     thr = min(best, cut2)
     # coarse bounds from the cells' precomputed height bounds
     for i in range(nxi):
@@ -853,12 +855,12 @@ def _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, clip, cu
             sv = min(y1b, max(y0b, bv))
             mu = 0.5 * (x0b + x1b)
             mv = 0.5 * (y0b + y1b)
-            if _f_in(cx, cy, mx, my, coef, ci, cj, ox, oy, False, px, py, pz, mu, mv) < \
-                    _f_in(cx, cy, mx, my, coef, ci, cj, ox, oy, False, px, py, pz, su, sv):
+            if _f_in(cx, cy, mx, my, coef, ci, cj, ox, oy, np.bool_(False), px, py, pz, mu, mv) < \
+                    _f_in(cx, cy, mx, my, coef, ci, cj, ox, oy, np.bool_(False), px, py, pz, su, sv):
                 su = mu
                 sv = mv
             u, v, f, pgu, pgv = _newton(cx, cy, mx, my, coef, dx, dy, ci, cj, ox, oy, px, py, pz, x0b, x1b, y0b,
-                                        y1b, su, sv, 60)
+                                        y1b, su, sv, np.int64(60))
             if f < best:
                 best = f
                 bu = u
@@ -898,10 +900,14 @@ def _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, clip, cu
                     if used == pool.shape[0]:
                         # grow the pool, the heap and the free list (doubling)
                         npool = np.empty((2 * used, 10))
-                        npool[:used] = pool
+                        # (element loops: a slice copy compiles numba's shape-mismatch message)
+                        for r in range(used):
+                            for c in range(10):
+                                npool[r, c] = pool[r, c]
                         pool = npool
                         nh = np.empty(2 * used, dtype=np.int64)
-                        nh[:nheap] = heap[:nheap]
+                        for r in range(nheap):
+                            nh[r] = heap[r]
                         heap = nh
                         free = np.empty(2 * used, dtype=np.int64)
                     k2 = used
@@ -937,13 +943,13 @@ def _surface_foot(d, px, py, pz, radius):
     hhi = d.hhi
     cut2 = radius * radius * (1.0 + 1e-9) + 1e-12
     if not d.sea:
-        return _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, False, cut2)
+        return _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, np.bool_(False), cut2)
     s0 = _sh(cx, cy, mx, my, coef, dx, dy, px, py)
     if pz >= max(s0, 0.0):
         # above the clipped surface: the region under it is the region under the spline joined with
         # z <= 0, so the distance is min(distance to the spline's surface, pz)
         cut = min(radius, pz)
-        u, v, dd = _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, False,
+        u, v, dd = _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, np.bool_(False),
                            cut * cut * (1.0 + 1e-9) + 1e-12)
         if pz <= dd:
             return px, py, pz
@@ -952,7 +958,7 @@ def _surface_foot(d, px, py, pz, radius):
         # under the sea surface over seabed: the sea surface straight above is nearest (any land
         # point is at least as far as its height above p)
         return px, py, -pz
-    return _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, True, cut2)
+    return _search(cx, cy, mx, my, coef, dx, dy, hlo, hhi, px, py, pz, radius, np.bool_(True), cut2)
 
 
 @njit(cache=True)
