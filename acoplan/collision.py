@@ -135,6 +135,37 @@ def _two_balls(w0, w1, seg):
     return math.sqrt(max(r2 + off * off, 0.0)) * (1.0 - 1e-12)
 
 
+@generic_kernel(nogil=True)
+def _classify_edges(free, val, o0, o1, o2, length, clearance, margin, i_lo, i_hi, col, unsure):
+    """The grid's edges along offset (o0, o1, o2) from the source nodes whose first index lies in
+    [i_lo, i_hi): ``col[i, j, k]`` set where both ends are free and their values settle the edge
+    (the 1-Lipschitz bound reaches ``clearance`` or the two balls ``margin``); the edges between free
+    ends left unsure are listed in ``unsure`` (flat source indices, in C order); returns their count.
+    (One pass over the nodes for what the graph build did with whole-array operations.)"""
+    ny = free.shape[1]
+    nz = free.shape[2]
+    j_lo = max(0, -o1)
+    j_hi = ny - max(0, o1)
+    k_lo = max(0, -o2)
+    k_hi = nz - max(0, o2)
+    cnt = 0
+    for i in range(i_lo, i_hi):
+        for j in range(j_lo, j_hi):
+            for k in range(k_lo, k_hi):
+                if not free[i, j, k]:
+                    continue
+                if not free[i + o0, j + o1, k + o2]:
+                    continue
+                v0 = val[i, j, k]
+                v1 = val[i + o0, j + o1, k + o2]
+                if 0.5 * (v0 + v1 - length) >= clearance or _two_balls(v0, v1, length) >= margin:
+                    col[i, j, k] = True
+                else:
+                    unsure[cnt] = (i * ny + j) * nz + k
+                    cnt += 1
+    return cnt
+
+
 @generic_kernel
 def _certify_fast(data, a, b, va, vb, exact_ends, clearance, shortcut, floor, lazy, resolution, prm, gloc, reach, cap,
                   e, st):
@@ -154,7 +185,7 @@ def _certify_fast(data, a, b, va, vb, exact_ends, clearance, shortcut, floor, la
     h(t) <= min(h0 + G l t, h1 + G l (1 - t)) while z is linear: gap(t) is at least a
     convex piecewise linear function of t, whose minimum settles the piece when it reaches
     clearance * sqrt(1 + G^2). The exact clearance of a piece's ends is computed only when
-    that fails on a piece shorter than 0.4 clearance (or whose ends are known already), with
+    that fails on a piece shorter than the clearance (or whose ends are known already), with
     the target ``need`` the plain bisection gives that point; a piece is then accepted by the
     1-Lipschitz bound of the exact values, by their two balls (:func:`_two_balls`), or by
     exact values and cone together (the exact values cover the parts near the ends, the cone
@@ -182,8 +213,10 @@ def _certify_fast(data, a, b, va, vb, exact_ends, clearance, shortcut, floor, la
         return 0
     if 0.5 * (wa + wb - length) >= clearance or _two_balls(wa, wb, length) >= shortcut:
         return 1
-    # pieces longer than this are split on the cheap test alone
-    lazy_len = max(resolution, 0.4 * clearance)
+    # pieces longer than this are split on the cheap test alone; shorter ones get exact end values (the
+    # clearance itself: 0.4 x and 1.6 x were 10-40 % slower on the 100 m and 50 m grids of the bundled
+    # scenarios, by the cost of certifying their unsure edges; the verdicts do not depend on it)
+    lazy_len = max(resolution, clearance)
     # explicit stack of sub-segments: start point, end point, their vertical gaps, their
     # clearance values (nan: not computed yet) and the need to compute them with. The pieces on
     # the stack are contiguous, in order from the bottom: each one ends where the one above starts.
@@ -481,22 +514,35 @@ _SPLIT_MIN = 4096
 _POOL = None
 
 
-def _split(n: int, run):
-    """``run(0, n)``, or on pieces of [0, n) in threads (numba.get_num_threads() of them), concatenated."""
+def kernel_threads() -> int:
+    """Threads the compiled kernels are shared out on (numba.get_num_threads(), at most 8)."""
     import numba
 
-    threads = min(int(numba.get_num_threads()), 8)
-    if n < _SPLIT_MIN or threads <= 1:
-        return run(0, n)
+    return min(int(numba.get_num_threads()), 8)
+
+
+def thread_map(fn, items) -> list:
+    """[fn(x) for x in items], on the kernels' thread pool (fn runs compiled code without the GIL)."""
     global _POOL
+    threads = kernel_threads()
+    items = list(items)
+    if threads <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
     if _POOL is None or _POOL._max_workers < threads:
         from concurrent.futures import ThreadPoolExecutor
 
         _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="acoplan-kernel")
+    return list(_POOL.map(fn, items))
+
+
+def _split(n: int, run):
+    """``run(0, n)``, or on pieces of [0, n) in threads (numba.get_num_threads() of them), concatenated."""
+    threads = kernel_threads()
+    if n < _SPLIT_MIN or threads <= 1:
+        return run(0, n)
     # more pieces than threads: the pieces' costs differ (edges near the terrain are dearer)
     bounds = np.linspace(0, n, 4 * threads + 1).astype(np.int64)
-    parts = list(_POOL.map(lambda k: run(int(bounds[k]), int(bounds[k + 1])), range(len(bounds) - 1)))
-    return np.concatenate(parts)
+    return np.concatenate(thread_map(lambda k: run(int(bounds[k]), int(bounds[k + 1])), range(len(bounds) - 1)))
 
 
 def _window_max(a: np.ndarray, half: int, axis: int) -> np.ndarray:

@@ -210,22 +210,36 @@ class SearchGraph:
         return csr_matrix((np.concatenate(ww), (np.concatenate(r), np.concatenate(c))), shape=(n + 2, n + 2))
 
 
-def _two_balls(w0: np.ndarray, w1: np.ndarray, length: float) -> np.ndarray:
-    """:func:`acoplan.collision._two_balls` for arrays of end values (>= 0) and one length."""
-    w0 = np.asarray(w0, dtype=float)
-    w1 = np.asarray(w1, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        xc = (length * length + w0 * w0 - w1 * w1) / (2.0 * length)
-        off = np.clip(xc, 0.0, length) - xc
-        r = np.sqrt(np.maximum(w0 * w0 - xc * xc + off * off, 0.0)) * (1.0 - 1e-12)
-    r = np.where(np.abs(w0 - w1) >= length, np.maximum(w0, w1) - length, r)
-    return np.where(w0 + w1 <= length, 0.0, r)
-
-
 # unsure edges certified per call of segments_free: enough for the threads to share out evenly, few enough
 # that the endpoint arrays stay small next to the graph (memory must not grow with the batching)
 _CERTIFY_BATCH = 1 << 18
 _PENDING_MAX = 8  # directions waiting for their batch at most
+
+
+def _classify(grid: Grid, off, length: float, col: np.ndarray) -> np.ndarray:
+    """Edges along ``off`` settled by their ends' values written into ``col`` (an (nx, ny, nz) view of
+    an edge_ok column); returns the flat source indices of the edges between free ends left unsure
+    (:func:`acoplan.collision._classify_edges`, on slabs of the first axis in threads)."""
+    from .collision import _classify_edges, kernel_threads, thread_map
+
+    model = grid.model
+    shape = grid.shape
+    o = [int(v) for v in off]
+    i_lo, i_hi = max(0, -o[0]), shape[0] - max(0, o[0])
+    n_slabs = max(1, min(2 * kernel_threads(), i_hi - i_lo))
+    cuts = np.linspace(i_lo, i_hi, n_slabs + 1).astype(np.int64)
+    per_i = shape[1] * shape[2]
+    margin = model.clearance_m + model.resolution_m
+
+    def run(s):
+        a, b = int(cuts[s]), int(cuts[s + 1])
+        buf = np.empty(max(0, (b - a) * per_i), dtype=np.int64)
+        k = _classify_edges(grid.free, grid.value, o[0], o[1], o[2], length, model.clearance_m, margin, a, b,
+                            col, buf)
+        return buf[:k]
+
+    parts = thread_map(run, range(n_slabs))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) -> np.ndarray:
@@ -235,55 +249,50 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
     opposite was certified (here or in ``known``: offset tuple -> (nx, ny, nz)
     bool mask of the source nodes, from another graph of the same grid) is
     taken from it; the verdicts are those of certifying it again (the check is
-    symmetric in its two ends). The edges the bound from their ends leaves
-    unsure go to the certified check in batches of several directions (the
-    threads share out the work better than one direction at a time), each
-    batch at most :data:`_CERTIFY_BATCH` edges."""
+    symmetric in its two ends). The edges their ends' values leave unsure go to
+    the certified check in batches of several directions (the threads share out
+    the work better than one direction at a time), each batch at most
+    :data:`_CERTIFY_BATCH` edges."""
     shape = tuple(int(v) for v in grid.shape)
     n = grid.n_nodes
     m = len(directions)
     edge_ok = np.zeros((n, m), dtype=bool)
-    free = grid.free
-    val = grid.value
+    val = grid.value.ravel()
     cell = grid.cell_m
     model = grid.model
-    clearance = model.clearance_m
     done: dict = dict(known or {})
-    pending: list = []  # (column, offset, src, sure, unsure, unsure locations) waiting for the certified check
+    pending: list = []  # (column, offset, unsure flat source indices) waiting for the certified check
     n_pending = 0
     mirrored = []  # (column, offset of the certified one, src, dst or None for the same offset)
 
     def column(d):  # edge_ok[:, d] as a (nx, ny, nz) view
         return edge_ok[:, d].reshape(shape)
 
-    def finish(d, off, src, sure, unsure):
-        if model.max_agl_m is not None:
-            sure = _under_ceiling(grid, src, off, sure, unsure)
-        col = column(d)
-        col[src] = sure
-        done[tuple(int(v) for v in off)] = col
-
     def flush():
         nonlocal pending, n_pending
-        parts = [p for p in pending if len(p[5][0])]
+        parts = [p for p in pending if len(p[2])]
         if parts:
             a_all, b_all, va_all, vb_all = [], [], [], []
-            for d, off, src, _, _, loc in parts:
-                dst = tuple(slice(max(0, o), s_ - max(0, -o)) for o, s_ in zip(off, shape))
-                ijk = np.stack(loc, axis=-1) + np.array([sl.start for sl in src])
+            for d, off, idx in parts:
+                ijk = np.stack(np.unravel_index(idx, shape), axis=-1)
                 a_all.append(ijk * cell)
                 b_all.append((ijk + off) * cell)
-                va_all.append(val[src][loc])
-                vb_all.append(val[dst][loc])
+                va_all.append(val[idx])
+                vb_all.append(val[idx + ((off[0] * shape[1] + off[1]) * shape[2] + off[2])])
             res = model.segments_free(np.concatenate(a_all), np.concatenate(b_all), np.concatenate(va_all),
                                       np.concatenate(vb_all), exact_ends=True)
             at = 0
-            for d, off, src, sure, _, loc in parts:
-                k = len(loc[0])
-                sure[loc] = res[at:at + k]
-                at += k
-        for d, off, src, sure, unsure, _ in pending:
-            finish(d, off, src, sure, unsure)
+            for d, off, idx in parts:
+                edge_ok[idx, d] = res[at:at + len(idx)]
+                at += len(idx)
+        for d, off, idx in pending:
+            col = column(d)
+            if model.max_agl_m is not None:
+                src = tuple(slice(max(0, -o), s_ - max(0, o)) for o, s_ in zip(off, shape))
+                checked = np.zeros(n, dtype=bool)
+                checked[idx] = True
+                col[src] = _under_ceiling(grid, src, off, col[src].copy(), checked.reshape(shape)[src])
+            done[tuple(int(v) for v in off)] = col
         pending, n_pending = [], 0
 
     for d, off in enumerate(directions):
@@ -300,21 +309,12 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
         elif mirror in done or mirror in planned:
             mirrored.append((d, mirror, src, dst))
         else:
-            ok = free[src] & free[dst]
-            length = float(np.linalg.norm(off * cell))
             # the Lipschitz bound from the two ends settles most edges at once; the two ends'
             # balls many more: where they show the whole edge `resolution` clearer than
             # required, the certified check is sure to accept it (see collision._certify_kernel)
-            v0 = val[src]
-            v1 = val[dst]
-            sure = ok & (0.5 * (v0 + v1 - length) >= clearance)
-            maybe = ok & ~sure
-            if maybe.any():
-                sure[maybe] = _two_balls(v0[maybe], v1[maybe], length) >= clearance + model.resolution_m
-            unsure = ok & ~sure
-            loc = np.nonzero(unsure)
-            pending.append((d, off, src, sure, unsure, loc))
-            n_pending += len(loc[0])
+            idx = _classify(grid, off, float(np.linalg.norm(off * cell)), column(d))
+            pending.append((d, off, idx))
+            n_pending += len(idx)
             if n_pending >= _CERTIFY_BATCH or len(pending) >= _PENDING_MAX:
                 flush()
     flush()
