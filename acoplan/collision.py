@@ -611,11 +611,17 @@ class ClearanceModel:
         ys = np.arange(-m, self.extent[1] + m + d, d)
         # |grad h| anywhere within half a raster diagonal of a node, rigorously
         upper = self.terrain.slope_upper_grid(xs, ys, d / math.sqrt(2.0))
-        layers = []
-        for r in self._reaches:
+        # each layer is the previous one's window maximum grown by the difference of the half-widths
+        # (max filters compose, clipped ends included: the same values as filtering `upper` afresh,
+        # in fewer passes), written straight into its slot
+        gloc = np.empty((len(self._reaches),) + upper.shape)
+        prev, prev_half = upper, 0
+        for li, r in enumerate(self._reaches):
             half = int(math.ceil((r + 2 * d) / d))
-            layers.append(_window_max(_window_max(upper, half, 0), half, 1))
-        self._gloc = np.ascontiguousarray(np.stack(layers))
+            step = half - prev_half
+            gloc[li] = _window_max(_window_max(prev, step, 0), step, 1) if step > 0 else prev
+            prev, prev_half = gloc[li], half
+        self._gloc = gloc
         ceiling = np.inf if self.max_agl_m is None else self.max_agl_m
         self._prm = np.array([xs[0], ys[0], d, float(upper.max()) if upper.size else 0.0, self.margin_m,
                               float(self.terrain.slope_bound()), self.extent[0], self.extent[1], ceiling],
