@@ -460,7 +460,8 @@ def _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st):
 
 @generic_kernel(nogil=True)
 def _certify_kernel(data, a, b, va, vb, exact_ends, clearance, resolution, prm, gloc, reach, cap):
-    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free (and under the ceiling)?
+    """For each segment a[e] -> b[e] (endpoint lower bounds va, vb): is it free? (The ceiling, if any,
+    is a second pass: ClearanceModel.segments_free.)
 
     The verdict is that of :func:`_certify_exact`, the plain bisection, found faster: a segment
     :func:`_certify_fast` certifies at ``clearance + resolution`` is one the plain bisection
@@ -479,7 +480,6 @@ def _certify_kernel(data, a, b, va, vb, exact_ends, clearance, resolution, prm, 
     ne = a.shape[0]
     ok = np.zeros(ne, dtype=np.bool_)
     st = np.empty((128, 12))
-    ceiling = math.isfinite(prm[_P_CEIL])
     for e in range(ne):
         margin = clearance + resolution
         verdict = 0
@@ -491,8 +491,6 @@ def _certify_kernel(data, a, b, va, vb, exact_ends, clearance, resolution, prm, 
             if verdict != 0:
                 break
         ok[e] = verdict > 0
-        if ok[e] and ceiling:
-            ok[e] = _under_ceiling_one(data, a, b, resolution, prm, gloc, reach, e, st)
     return ok
 
 
@@ -735,7 +733,12 @@ class ClearanceModel:
         data = self.terrain.data
         kernel = for_data(_certify_kernel, data)
         args = (bool(exact_ends), self.clearance_m, self.resolution_m) + tuple(self._args(ceiling))
-        return _split(len(a), lambda i, j: kernel(data, a[i:j], b[i:j], va[i:j], vb[i:j], *args))
+        ok = _split(len(a), lambda i, j: kernel(data, a[i:j], b[i:j], va[i:j], vb[i:j], *args))
+        if ceiling and self.max_agl_m is not None and ok.any():
+            # the ceiling in its own pass over the free ones (a world without one compiles none of it)
+            sel = np.flatnonzero(ok)
+            ok[sel] = self.segments_under_ceiling(a[sel], b[sel])
+        return ok
 
     def path_free(self, path, ceiling: bool = True) -> np.ndarray:
         """Per segment of a polyline: is it free (and under the ceiling)?"""

@@ -53,7 +53,7 @@ import time
 
 import numpy as np
 
-from .collision import _P_CEIL, _certify_kernel, _value_one
+from .collision import _P_CEIL, _certify_kernel, _under_ceiling_one, _value_one
 from .terrain import t_height
 from .terrain.jit import for_data, generic_kernel
 from .planning import PlanResult, _no_path, register_planner
@@ -204,6 +204,8 @@ def _segment_free(ax, ay, az, bx, by, bz, data, box, prm, gloc, reach, cap):
     # exact_ends is False, typed as a run-time bool (box[0], the clearance, is never negative): a
     # literal False would compile a second specialisation of the whole certification chain
     ok = _certify_kernel(data, a, b, va, vb, box[0] < 0.0, box[0], box[1], prm, gloc, reach, cap)
+    if ok[0] and prm[_P_CEIL] < np.inf:  # the ceiling above ground (ClearanceModel.segments_free's second pass)
+        return _under_ceiling_one(data, a, b, box[1], prm, gloc, reach, np.int64(0), np.empty((128, 8)))
     return ok[0]
 
 

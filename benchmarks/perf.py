@@ -994,7 +994,8 @@ def goals(data: dict) -> list[tuple[str, str, str, str]]:
         if cold.get("warmup_cli_s"):
             note += f"; python -m acoplan.warmup on an empty cache: {cold['warmup_cli_s']:.1f} s"
         rows.append((f"first plan in a fresh install <= {GOAL_COLD_RATIO:g}x the warm one (import + load + first A*)",
-                     f"{ratio:.1f}x", "met" if ratio <= GOAL_COLD_RATIO else f"NOT met (gap {ratio / GOAL_COLD_RATIO:.1f}x)",
+                     f"{ratio:.1f}x",
+                     "met" if ratio <= GOAL_COLD_RATIO else f"NOT met (gap {ratio / GOAL_COLD_RATIO:.1f}x)",
                      note))
     mj = data.get("mainjob")
     if mj:
