@@ -614,7 +614,7 @@ def _alive_kernel(edge_ok, offsets, goal_nodes):
     return alive
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _roulette(cand, w, cnt, mx):
     """Eq.1's draw: candidate c with probability exp(w[c] - mx) / sum (w holds log-weights; overwritten)."""
     tot = 0.0
@@ -630,7 +630,7 @@ def _roulette(cand, w, cnt, mx):
     return cand[cnt - 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _local_update(ltau, node, G, varsigma, tau0, bounds, bset, llo, lo, hi):
     """Eq.10 on ``node``, tau kept as log(tau) - G (with the MMAS bounds when they are on)."""
     if bounds:
@@ -644,7 +644,7 @@ def _local_update(ltau, node, G, varsigma, tau0, bounds, bset, llo, lo, hi):
         ltau[node] = math.log((1.0 - varsigma) * tv + varsigma * tau0) - G
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _choose(cand, w, cnt, mx, q0):
     """ACS's pseudo-random-proportional rule: with probability q0 the largest weight (first of ties), else Eq.1.
 

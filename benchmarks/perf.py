@@ -1249,6 +1249,12 @@ def run(quick: bool = False, out: Path | None = None, log=print, sections=None) 
                          python=platform.python_version(), numba=numba.__version__, cpus=os.cpu_count(),
                          load_start=_load_avg(), quick=quick)}
     log("warming the kernels up ...")
+    from acoplan.warmup import is_warm, wait_background, warm_up
+
+    # a background warm-up (acoplan.warmup) must not share the machine with the measurements
+    wait_background()
+    if not is_warm():
+        warm_up(log=lambda _line: None)
     _warm_kernels()
     grids = [(n, 100.0) for n in SCENARIOS] if quick else [(n, c) for c in CELLS for n in SCENARIOS]
     if "astar" in sections:
