@@ -98,3 +98,43 @@ def test_broken_files_fail_with_scenario_error():
         with pytest.raises(ScenarioError) as exc:
             Scenario.load(f)
         assert str(f) in str(exc.value)
+
+
+def test_quick_clearance_check_never_claims_too_much():
+    """The rigorous height bound that spares loading the exact clearance: whatever it calls clear is clear."""
+    rng = np.random.default_rng(7)
+    for name in ("complex", "simple"):
+        sc = Scenario.load(name)
+        xy = rng.uniform(0.0, 10_000.0, size=(400, 2))
+        h = sc.terrain.height(xy[:, 0], xy[:, 1])
+        pts = np.column_stack([xy, h + rng.uniform(1.0, 4.0 * sc.clearance_m, size=len(xy))])
+        claimed = [sc._surely_clear(p, float(p[2] - hh)) for p, hh in zip(pts, h)]
+        exact = sc.terrain.clearance(pts, cap_m=4.0 * sc.clearance_m)
+        assert any(claimed) and not all(claimed)  # both outcomes occur here
+        for ok, d in zip(claimed, exact):
+            if ok:
+                assert d >= sc.clearance_m
+
+
+def test_loading_a_scenario_compiles_nothing(tmp_path):
+    """Loading and validating a scenario runs no compiled kernel: with an empty numba cache it compiles none."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("from numba.core import event\n"
+            "n = []\n"
+            "class L(event.Listener):\n"
+            "    def on_start(self, e): n.append(e.data['dispatcher'].py_func.__qualname__)\n"
+            "    def on_end(self, e): pass\n"
+            "event.register('numba:compile', L())\n"
+            "import acoplan\n"
+            "for s in ('complex', 'simple'):\n"
+            "    acoplan.Scenario.load(s)\n"
+            "print('COMPILED', n)\n")
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), ACOPLAN_BACKGROUND_WARMUP="0", PYTHONPATH=str(root))
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=root, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "COMPILED []" in p.stdout, p.stdout
