@@ -39,6 +39,16 @@ def sources_hash() -> str:
     return h.hexdigest()[:20]
 
 
+def drop_cache() -> None:
+    """Remove the package's numba cache files (beside the sources)."""
+    for d in {p.parent for p in _sources()}:
+        cache = d / "__pycache__"
+        if cache.is_dir():
+            for f in cache.iterdir():
+                if f.suffix in (".nbi", ".nbc"):
+                    f.unlink(missing_ok=True)
+
+
 def ensure_fresh() -> None:
     """Remove the package's numba cache files if the sources changed since they were written."""
     try:
@@ -47,12 +57,7 @@ def ensure_fresh() -> None:
         stamp = stamp_dir / _STAMP
         if stamp.is_file() and stamp.read_text().strip() == digest:
             return
-        for d in {p.parent for p in _sources()}:
-            cache = d / "__pycache__"
-            if cache.is_dir():
-                for f in cache.iterdir():
-                    if f.suffix in (".nbi", ".nbc"):
-                        f.unlink(missing_ok=True)
+        drop_cache()
         stamp_dir.mkdir(exist_ok=True)
         tmp = stamp.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(digest + "\n")

@@ -226,11 +226,12 @@ def _record_warm() -> None:
         os.replace(tmp, d / _MARK)
 
 
-def warm_up(log=print, jobs: int | None = None) -> float:
+def warm_up(log=print, jobs: int | None = None, record: bool = True) -> float:
     """Compile every kernel (on tiny worlds); returns the seconds it took.
 
     ``jobs``: processes (default: 2 on a machine with 2 or more cores, else 1); with 1 the parts run
-    one after the other in this process. A completed warm-up is recorded (:func:`is_warm`)."""
+    one after the other in this process. A completed warm-up is recorded (:func:`is_warm`) unless
+    ``record`` is off."""
     t0 = time.perf_counter()
     jobs = min(len(PARTS), os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
@@ -252,7 +253,8 @@ def warm_up(log=print, jobs: int | None = None) -> float:
                 failed.append(i)
         if failed:
             raise RuntimeError(f"warm_up: part(s) {failed} failed (output above)")
-    _record_warm()
+    if record:
+        _record_warm()
     return time.perf_counter() - t0
 
 
@@ -329,8 +331,17 @@ def _background(lock: Path) -> int:
     except OSError:
         pass
     try:
+        sig = _signature()
         # the parts in parallel only where a core is left beside the process that is planning
-        warm_up(log=lambda *_: None, jobs=max(1, min(len(PARTS), (os.cpu_count() or 1) - 1)))
+        warm_up(log=lambda *_: None, jobs=max(1, min(len(PARTS), (os.cpu_count() or 1) - 1)), record=False)
+        if _signature() == sig:
+            _record_warm()
+        elif not os.environ.get("NUMBA_CACHE_DIR"):
+            # the sources changed while it compiled: what it cached may hold the old code of another module
+            # (the hazard acoplan._kernel_cache guards against at import), so none of it is kept
+            from ._kernel_cache import drop_cache
+
+            drop_cache()
         return 0
     finally:
         lock.unlink(missing_ok=True)
