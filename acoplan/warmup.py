@@ -38,6 +38,7 @@ __all__ = ["warm_up", "is_warm", "start_background", "wait_background", "PARTS"]
 #: the environment variable that turns the background warm-up at import off ("0")
 ENV_BACKGROUND = "ACOPLAN_BACKGROUND_WARMUP"
 _MARK = "acoplan-kernels.warm"
+_FAILED = "acoplan-warmup.failed"
 _LOCK = "acoplan-warmup.lock"
 _LOCK_STALE_S = 900.0
 
@@ -291,6 +292,11 @@ def start_background() -> bool:
     lock = _lock_path()
     if lock is None or is_warm():
         return False
+    try:  # a background warm-up of these sources failed already: not again at every world
+        if (lock.parent / _FAILED).read_text().strip() == _signature():
+            return False
+    except OSError:
+        pass
     if lock.exists():
         if _running(lock):
             return False
@@ -343,6 +349,12 @@ def _background(lock: Path) -> int:
 
             drop_cache()
         return 0
+    except Exception:  # noqa: BLE001  (recorded, so that the next worlds do not start it again)
+        try:
+            (lock.parent / _FAILED).write_text(_signature() + "\n")
+        except OSError:
+            pass
+        return 1
     finally:
         lock.unlink(missing_ok=True)
 

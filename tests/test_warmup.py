@@ -50,6 +50,10 @@ def test_background_lock(tmp_path, monkeypatch):
     dead.wait()
     lock.write_text(f"{dead.pid}\n")
     assert wu.wait_background(timeout_s=1.0) is True
+    (tmp_path / wu._FAILED).write_text(wu._signature() + "\n")
+    lock.unlink()
+    assert wu.start_background() is False  # it failed for these sources: not again
+    assert not lock.exists()
     (tmp_path / wu._MARK).write_text(wu._signature() + "\n")
     assert wu.is_warm() and wu.start_background() is False  # warm: nothing to do
     (tmp_path / wu._MARK).write_text("another version\n")
