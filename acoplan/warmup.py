@@ -180,6 +180,15 @@ PARTS = (
 )
 
 
+def _child_env() -> dict:
+    """The environment of a warm-up process: no background warm-up of its own, and this acoplan first on
+    its path (the same sources, however the parent found them)."""
+    env = dict(os.environ, **{ENV_BACKGROUND: "0"})
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
 def _run_part(steps, log) -> None:
     for label, fn in steps:
         t = time.perf_counter()
@@ -241,7 +250,7 @@ def warm_up(log=print, jobs: int | None = None, record: bool = True) -> float:
         for steps in PARTS:
             _run_part(steps, log)
     else:
-        env = dict(os.environ, **{ENV_BACKGROUND: "0"})
+        env = _child_env()
         procs = [subprocess.Popen([sys.executable, "-m", "acoplan.warmup", "--part", str(i)], env=env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                  for i in range(len(PARTS))]
@@ -305,7 +314,7 @@ def start_background() -> bool:
         fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except OSError:
         return False  # another process got there first
-    env = dict(os.environ, **{ENV_BACKGROUND: "0"})
+    env = _child_env()
     try:
         p = subprocess.Popen([sys.executable, "-m", "acoplan.warmup", "--background", str(lock)], env=env,
                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
