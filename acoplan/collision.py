@@ -28,8 +28,9 @@ bisection (see ``_certify_kernel``).
 
 The cheap bound is the cone argument: if |grad h| <= G on the disc of radius R
 around the point's foot, the surface there stays under a cone of slope G and
-the distance is at least min(R, gap / sqrt(1 + G^2)) with gap = z - h(x, y). G comes from a raster of |grad h| made rigorous by a
-Hessian term (see :class:`ClearanceModel`).
+the distance is at least min(R, gap / sqrt(1 + G^2)) with gap = z - h(x, y).
+G comes from a raster of |grad h| made rigorous by a Hessian term (see
+:class:`ClearanceModel`).
 
 A ceiling above ground (``max_agl_m``: z - h(x, y) <= max_agl_m, measured
 vertically) is certified the same way, on the margin m(p) = h(x, y) + max_agl_m - z:
@@ -50,6 +51,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .terrain import TerrainModel, t_foot, t_height
 from .terrain.jit import for_data, generic_kernel
@@ -135,7 +137,7 @@ def _two_balls(w0, w1, seg):
     return math.sqrt(max(r2 + off * off, 0.0)) * (1.0 - 1e-12)
 
 
-@generic_kernel(nogil=True)
+@njit(cache=True, nogil=True)
 def _classify_edges(free, val, o0, o1, o2, length, clearance, margin, i_lo, i_hi, col, unsure):
     """The grid's edges along offset (o0, o1, o2) from the source nodes whose first index lies in
     [i_lo, i_hi): ``col[i, j, k]`` set where both ends are free and their values settle the edge
@@ -480,8 +482,8 @@ def _certify_kernel(data, a, b, va, vb, exact_ends, clearance, resolution, prm, 
     ne = a.shape[0]
     ok = np.zeros(ne, dtype=np.bool_)
     st = np.empty((128, 12))
+    margin = clearance + resolution
     for e in range(ne):
-        margin = clearance + resolution
         verdict = 0
         # pass 0: the lazy search at `margin`; pass 1 (when it left the segment undecided): the plain
         # bisection, with the shortcuts at `margin` that leave its verdicts unchanged (one call site)

@@ -258,10 +258,11 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
     m = len(directions)
     edge_ok = np.zeros((n, m), dtype=bool)
     val = grid.value.ravel()
+    offsets = _offsets(grid, directions)
     cell = grid.cell_m
     model = grid.model
     done: dict = dict(known or {})
-    pending: list = []  # (column, offset, unsure flat source indices) waiting for the certified check
+    pending: list = []  # (column, offset, source slices, unsure flat source indices) for the certified check
     n_pending = 0
     mirrored = []  # (column, offset of the certified one, src, dst or None for the same offset)
 
@@ -270,25 +271,24 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
 
     def flush():
         nonlocal pending, n_pending
-        parts = [p for p in pending if len(p[2])]
+        parts = [p for p in pending if len(p[3])]
         if parts:
             a_all, b_all, va_all, vb_all = [], [], [], []
-            for d, off, idx in parts:
+            for d, off, _, idx in parts:
                 ijk = np.stack(np.unravel_index(idx, shape), axis=-1)
                 a_all.append(ijk * cell)
                 b_all.append((ijk + off) * cell)
                 va_all.append(val[idx])
-                vb_all.append(val[idx + ((off[0] * shape[1] + off[1]) * shape[2] + off[2])])
+                vb_all.append(val[idx + offsets[d]])
             res = model.segments_free(np.concatenate(a_all), np.concatenate(b_all), np.concatenate(va_all),
                                       np.concatenate(vb_all), exact_ends=True)
             at = 0
-            for d, off, idx in parts:
+            for d, _, _, idx in parts:
                 edge_ok[idx, d] = res[at:at + len(idx)]
                 at += len(idx)
-        for d, off, idx in pending:
+        for d, off, src, idx in pending:
             col = column(d)
             if model.max_agl_m is not None:
-                src = tuple(slice(max(0, -o), s_ - max(0, o)) for o, s_ in zip(off, shape))
                 checked = np.zeros(n, dtype=bool)
                 checked[idx] = True
                 col[src] = _under_ceiling(grid, src, off, col[src].copy(), checked.reshape(shape)[src])
@@ -313,7 +313,7 @@ def _edge_mask(grid: Grid, directions: np.ndarray, known: dict | None = None) ->
             # balls many more: where they show the whole edge `resolution` clearer than
             # required, the certified check is sure to accept it (see collision._certify_kernel)
             idx = _classify(grid, off, float(np.linalg.norm(off * cell)), column(d))
-            pending.append((d, off, idx))
+            pending.append((d, off, src, idx))
             n_pending += len(idx)
             if n_pending >= _CERTIFY_BATCH or len(pending) >= _PENDING_MAX:
                 flush()

@@ -33,7 +33,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["warm_up", "is_warm", "start_background", "wait_background", "PARTS"]
+__all__ = ["warm_up", "ensure_warm", "is_warm", "start_background", "wait_background", "PARTS"]
 
 #: the environment variable that turns the background warm-up at import off ("0")
 ENV_BACKGROUND = "ACOPLAN_BACKGROUND_WARMUP"
@@ -217,15 +217,21 @@ def _signature() -> str:
     return f"{sources_hash()} numba {numba.__version__} python {sys.version.split()[0]}"
 
 
-def is_warm() -> bool:
-    """Has a complete warm-up filled the kernel cache for these sources (and this cache)?"""
-    d = _cache_dir()
+def _marked(name: str, cache_dir=None, sig: str | None = None) -> bool:
+    """Does the record ``name`` beside the cache name these sources (``sig``, default the current ones)?"""
+    d = _cache_dir(cache_dir)
     if d is None:
         return False
     try:
-        return (d / _MARK).read_text().strip() == _signature()
+        return (d / name).read_text().strip() == (sig or _signature())
     except OSError:
         return False
+
+
+def is_warm(cache_dir=None) -> bool:
+    """Has a complete warm-up filled the kernel cache (``cache_dir``, default as numba's) for these
+    sources?"""
+    return _marked(_MARK, cache_dir)
 
 
 def _record_warm() -> None:
@@ -299,13 +305,10 @@ def start_background() -> bool:
     if os.environ.get(ENV_BACKGROUND, "1") == "0" or os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return False
     lock = _lock_path()
-    if lock is None or is_warm():
+    sig = _signature()
+    # warm already, or a background warm-up of these sources failed: not again at every world
+    if lock is None or _marked(_MARK, sig=sig) or _marked(_FAILED, sig=sig):
         return False
-    try:  # a background warm-up of these sources failed already: not again at every world
-        if (lock.parent / _FAILED).read_text().strip() == _signature():
-            return False
-    except OSError:
-        pass
     if lock.exists():
         if _running(lock):
             return False
@@ -338,6 +341,21 @@ def wait_background(timeout_s: float = 600.0, cache_dir=None) -> bool:
             return False
         time.sleep(0.1)
     return True
+
+
+def ensure_warm(jobs: int | None = None, log=None) -> float:
+    """Wait for a background warm-up, then, if the cache is still cold, warm it up (:func:`warm_up`, on
+    ``jobs`` processes); returns the seconds spent compiling (0 when it was warm). ``log(line)`` hears
+    of a compilation before it starts and after it ends."""
+    wait_background()
+    if is_warm():
+        return 0.0
+    if log:
+        log("compiling acoplan's kernels first (an empty numba cache) ...")
+    t = warm_up(log=lambda _line: None, jobs=jobs)
+    if log:
+        log(f"compiled in {t:.1f} s")
+    return t
 
 
 def _background(lock: Path) -> int:

@@ -806,7 +806,7 @@ def warmup(log=print, cold: bool = True) -> dict:
         return dict(cold=None, cached=_run_worker(["warmup"]))
     tmp = Path(tempfile.mkdtemp(prefix="perf_numba_cache_"))
     try:
-        from acoplan.warmup import wait_background
+        from acoplan.warmup import is_warm, wait_background
 
         log("  warm-up: fresh process, empty numba cache (compiles everything) ...")
         cold_r = _run_worker(["warmup"], {"NUMBA_CACHE_DIR": str(tmp)})
@@ -815,7 +815,7 @@ def warmup(log=print, cold: bool = True) -> dict:
         w = time.perf_counter()
         wait_background(cache_dir=tmp)
         cold_r["background_after_s"] = time.perf_counter() - w
-        cold_r["background_warm"] = is_warm_in(tmp)
+        cold_r["background_warm"] = is_warm(cache_dir=tmp)
         log("  warm-up: fresh process, numba cache filled ...")
         cached = _run_worker(["warmup"], {"NUMBA_CACHE_DIR": str(tmp)})
         tmp2 = Path(tempfile.mkdtemp(prefix="perf_numba_cache_"))
@@ -831,14 +831,6 @@ def warmup(log=print, cold: bool = True) -> dict:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return dict(cold=cold_r, cached=cached)
-
-
-def is_warm_in(cache_dir: Path) -> bool:
-    """acoplan.warmup.is_warm for another NUMBA_CACHE_DIR (in a fresh process: it reads the env)."""
-    p = subprocess.run([sys.executable, "-c", "import acoplan.warmup as w, sys; sys.exit(0 if w.is_warm() else 1)"],
-                       env=dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), ACOPLAN_BACKGROUND_WARMUP="0"),
-                       capture_output=True, timeout=120)
-    return p.returncode == 0
 
 
 def mainjob(log=print) -> dict:
@@ -1249,12 +1241,10 @@ def run(quick: bool = False, out: Path | None = None, log=print, sections=None) 
                          python=platform.python_version(), numba=numba.__version__, cpus=os.cpu_count(),
                          load_start=_load_avg(), quick=quick)}
     log("warming the kernels up ...")
-    from acoplan.warmup import is_warm, wait_background, warm_up
+    from acoplan.warmup import ensure_warm
 
     # a background warm-up (acoplan.warmup) must not share the machine with the measurements
-    wait_background()
-    if not is_warm():
-        warm_up(log=lambda _line: None)
+    ensure_warm()
     _warm_kernels()
     grids = [(n, 100.0) for n in SCENARIOS] if quick else [(n, c) for c in CELLS for n in SCENARIOS]
     if "astar" in sections:

@@ -904,13 +904,9 @@ def _compile_first(jobs: int) -> None:
     """With a cold kernel cache, compile every kernel once, in parallel parts (acoplan.warmup), before
     the workers start: otherwise each worker compiles every kernel it meets, the same ones at the
     same time, and its first runs' times include the compilation."""
-    from acoplan.warmup import is_warm, wait_background, warm_up
+    from acoplan.warmup import ensure_warm
 
-    wait_background()
-    if not is_warm():
-        print("compiling acoplan's kernels first (an empty numba cache) ...", file=sys.stderr, flush=True)
-        t = warm_up(log=lambda _line: None, jobs=max(1, min(int(jobs), 2)))
-        print(f"compiled in {t:.1f} s", file=sys.stderr, flush=True)
+    ensure_warm(jobs=max(1, min(int(jobs), 2)), log=lambda line: print(line, file=sys.stderr, flush=True))
 
 
 def main(argv=None) -> int:
