@@ -383,19 +383,29 @@ class PeakTerrain(TerrainModel):
         ex2 = ex * ((4 * u * u - 2) / p[:, 3, None] ** 2)
         ey2 = ey * ((4 * v * v - 2) / p[:, 4, None] ** 2)
         w = p[:, 2]
-        hx = (ex1.T * w) @ ey
-        hy = (ex.T * w) @ ey1
-        slope = np.hypot(hx, hy)
-        del hx, hy
+        xw = ex.T * w
+        x1w = ex1.T * w
+        slope = np.hypot(x1w @ ey, xw @ ey1)
+        # |Hessian| (Frobenius) in place: at most four (nx, ny) arrays alive instead of seven (the same arithmetic)
         hxx = (ex2.T * w) @ ey
-        hyy = (ex.T * w) @ ey2
-        hxy = (ex1.T * w) @ ey1
-        hess = np.sqrt(hxx * hxx + hyy * hyy + 2 * hxy * hxy)
-        del hxx, hyy, hxy
+        np.multiply(hxx, hxx, out=hxx)
+        hyy = xw @ ey2
+        np.multiply(hyy, hyy, out=hyy)
+        np.add(hxx, hyy, out=hxx)
+        del hyy
+        hxy = x1w @ ey1
+        np.multiply(hxy, hxy, out=hxy)
+        np.multiply(hxy, 2.0, out=hxy)  # (2 x) x == 2 (x x): scaling by 2 is exact
+        np.add(hxx, hxy, out=hxx)
+        del hxy
+        hess = np.sqrt(hxx, out=hxx)
         # third derivatives of one peak are bounded by 5 h / s_min^3 per entry (8 entries)
         t3 = float(np.sum(np.abs(w) * math.sqrt(8.0) * 5.0 / np.minimum(p[:, 3], p[:, 4]) ** 3))
         rad = float(radius_m)
-        return slope + rad * (hess + rad * t3)
+        hess += rad * t3
+        hess *= rad
+        slope += hess
+        return slope
 
     def hessian_bound(self) -> float:
         """An upper bound of the spectral norm of the Hessian of height, anywhere.
