@@ -920,11 +920,16 @@ def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | N
     else:
         i = int(bad[0])
         seg = f"segment {i} ({p[i].round(1).tolist()} -> {p[min(i + 1, len(p) - 1)].round(1).tolist()})"
+        # the samples may all keep a limit the certificate could not prove (a piece within the
+        # bisection's resolution of it): then say so rather than contradict the numbers
         if not clear_ok[i]:
-            msg = (f"{seg} comes closer than {scenario.clearance_m} m to the terrain; min clearance "
+            what = ("comes closer than" if clr < scenario.clearance_m else
+                    "could not be certified to keep")
+            msg = (f"{seg} {what} {scenario.clearance_m} m to the terrain; min clearance "
                    f"{clr:.1f} m at {worst.round(1).tolist()}")
         else:
-            msg = (f"{seg} rises above the ceiling of {model.max_agl_m:g} m above ground; max height above "
+            what = ("rises above" if agl_hi > model.max_agl_m else "could not be certified under")
+            msg = (f"{seg} {what} the ceiling of {model.max_agl_m:g} m above ground; max height above "
                    f"ground {agl_hi:.1f} m at {at(np.array([agl_hi_at]))[0].round(1).tolist()}")
     return PathCheck(free, float(clr), tuple(float(v) for v in worst),
                      None if len(bad) == 0 else int(bad[0]), inside, msg,

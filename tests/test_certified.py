@@ -138,3 +138,71 @@ def test_start_next_to_a_tall_mast_is_refused():
         {"x_m": 310.0, "y_m": 300.0, "h_m": 1e4, "sx_m": 1.0, "sy_m": 1.0}]}}
     with pytest.raises(acoplan.ScenarioError, match="mission.start_m"):
         Scenario.from_dict(d)
+
+
+def _third_derivatives_fd(t, x, y, h):
+    """The 8 entries of the third-derivative tensor by central differences of the analytic gradient."""
+    def hess(u, v):
+        gxp, gyp = t.gradient(u + h, v)
+        gxm, gym = t.gradient(u - h, v)
+        gxq, gyq = t.gradient(u, v + h)
+        gxr, gyr = t.gradient(u, v - h)
+        return (gxp - gxm) / (2 * h), (gyq - gyr) / (2 * h), (gxq - gxr) / (2 * h)  # hxx, hyy, hxy
+    xxp, yyp, xyp = hess(x + h, y)
+    xxm, yym, xym = hess(x - h, y)
+    xxq, yyq, xyq = hess(x, y + h)
+    xxr, yyr, xyr = hess(x, y - h)
+    hxxx = (xxp - xxm) / (2 * h)
+    hxxy = (xxq - xxr) / (2 * h)
+    hxyy = (yyp - yym) / (2 * h)
+    hyyy = (yyq - yyr) / (2 * h)
+    return np.sqrt(hxxx ** 2 + 3 * hxxy ** 2 + 3 * hxyy ** 2 + hyyy ** 2)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(peaks=st.lists(peak, min_size=1, max_size=4), radius=st.floats(0.5, 120.0), data=st.data())
+def test_peak_slope_bounds_hold_near_needles_and_far_from_them(peaks, radius, data):
+    """The slope raster's bound (|grad h| + r (|Hessian| + r T3), T3 local to the node) is above
+    |grad h| anywhere on the disc of radius r around the node, and T3 above the third derivatives
+    there (finite differences of the analytic gradient)."""
+    t = _terrain(peaks)
+    px, py = np.array(peaks)[data.draw(st.integers(0, len(peaks) - 1)), :2]
+    # nodes near a peak (a needle's flank is where the bound is tight) and anywhere
+    xs = np.concatenate([px + np.linspace(-3, 3, 7) * max(radius, 1.0), np.linspace(-500, 2500, 5)])
+    ys = np.concatenate([py + np.linspace(-3, 3, 7) * max(radius, 1.0), np.linspace(-500, 2500, 5)])
+    up = t.slope_upper_grid(xs, ys, radius)
+    t3 = t._third_derivative_grid(xs, ys, radius)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**31)))
+    s_min = float(np.array(peaks)[:, 3:5].min())
+    for i in range(len(xs)):
+        for j in range(len(ys)):
+            # the disc's rim, then random points inside it
+            ang = np.concatenate([np.linspace(0, 2 * np.pi, 36, endpoint=False), rng.uniform(0, 2 * np.pi, 60)])
+            rad = np.concatenate([np.full(36, radius), radius * np.sqrt(rng.uniform(0, 1, 60))])
+            u = xs[i] + rad * np.cos(ang)
+            v = ys[j] + rad * np.sin(ang)
+            gx, gy = t.gradient(u, v)
+            assert np.hypot(gx, gy).max() <= up[i, j] * (1 + 1e-9) + 1e-12, (xs[i], ys[j], radius)
+            fd = _third_derivatives_fd(t, u[::7], v[::7], 1e-3 * s_min)
+            assert fd.max() <= t3[i, j] * (1 + 1e-3) + 1e-9 * (1 + t3[i, j]), (xs[i], ys[j], radius)
+
+
+def test_a_needle_far_away_leaves_the_ceiling_certifiable():
+    """A 3 m pit or mast 1.4 km from the route raised the slope bound everywhere (its third
+    derivatives counted at every node), so no segment could be certified under a ceiling and
+    every planner reported the world infeasible. Far from it the bound is the flat ground's."""
+    for h in (-480.0, 300.0):
+        data = {"name": "needle-ceiling",
+                "world": {"size_m": [4000.0, 4000.0, 1200.0], "cell_m": [50.0, 50.0, 25.0]},
+                "terrain": {"base_m": 500.0, "peaks": [{"x_m": 3000.0, "y_m": 1000.0, "h_m": h,
+                                                        "sx_m": 3.0, "sy_m": 3.0}]},
+                "mission": {"start_m": [100.0, 100.0, 600.0], "goal_m": [3900.0, 3900.0, 600.0],
+                            "clearance_m": 50.0},
+                "vehicle": {"v_max_mps": 20.0, "a_max_mps2": 4.0, "min_turn_radius_m": 200.0, "max_agl_m": 110.0}}
+        sc = Scenario.from_dict(data, source="needle-ceiling.toml")
+        far = sc.terrain.slope_upper_grid(np.array([100.0, 2000.0]), np.array([100.0, 3000.0]), 5.0)
+        assert far.max() < 1e-9
+        chk = acoplan.check_path(sc, np.array([sc.start_m, sc.goal_m]))
+        assert chk.collision_free and chk.under_ceiling, chk.message
+        r = acoplan.plan(sc, "astar")
+        assert r.success, r.message

@@ -640,3 +640,103 @@ def test_bundled_geotiff_is_what_the_tool_makes(tmp_path):
     done = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
     assert done.returncode == 0 and "matches" in done.stdout
     assert os.path.getsize(DEM) < 300_000
+
+
+# -- rasters from the outside world (an outside sweep found these) ------------------------------------------
+def test_utm_rasters_of_either_datum_are_read_on_their_own_posts(tmp_path):
+    """pyproj's angular distortion of transverse Mercator is ~1e-6 degrees of noise: a WGS 84 or an
+    ETRS89 UTM raster is conformal, read on its own posts, not resampled into WGS 84 UTM."""
+    for crs, x0 in (("EPSG:32633", 520000.0), ("EPSG:25832", 480000.0)):
+        z = _hills()
+        path = _write_tif(tmp_path / f"{crs[5:]}.tif", z, from_origin(x0, 5600000.0, 30.0, 30.0), crs)
+        sc = Scenario.from_dict(_dem_dict(path), source="ok.toml")
+        t = sc.terrain
+        assert t.info["resampling"].startswith("none"), (crs, t.info)
+        assert t.info["frame_crs"] == t.info["source_crs"] and t.info["frame"].startswith("the raster's own CRS")
+        assert sc.geo.crs == crs
+
+
+def test_nodata_beyond_the_posts_is_left_out_of_the_resampling_not_filled_into_it(tmp_path):
+    """Two nodata columns just west of the window: the 90 m posts average the valid 30 m pixels
+    under them (a ramp, so the value is known), not an interpolated fill of the nodata ones."""
+    z = 300.0 + 100.0 * np.arange(120)[None, :] + 0.0 * np.arange(110)[:, None]
+    z[:, :2] = -9999.0
+    e0, n0 = 400000.0, 5500000.0
+    path = _write_tif(tmp_path / "edge.tif", z, from_origin(e0, n0, 30.0, 30.0), "EPSG:32633", nodata=-9999.0)
+    d = _dem_dict(path, bounds=[e0 + 90.0, n0 - 3000.0, e0 + 3400.0, n0 - 100.0], resample_m=90.0)
+    d["world"] = {"cell_m": [90.0, 90.0, 100.0], "top_m": 15000.0}
+    d["mission"] = {"start_m": [100.0, 100.0, 14000.0], "goal_m": [3000.0, 2700.0, 14000.0], "clearance_m": 40.0}
+    t = Scenario.from_dict(d, source="ok.toml").terrain
+    assert t.info["filled_posts"] == 0 and t.info["resampling"].startswith("average")
+    # the west posts' 90 m footprint [e0 + 45, e0 + 135] holds half of pixel 1 (nodata) and pixels 2, 3:
+    # the valid ones' mean (500 + 600 weighted 1 : 1, half of pixel 1 left out) -> 580 as GDAL weights them
+    assert t.posts_z[0, :3] == pytest.approx([580.0] * 3)
+    assert t.posts_z[1, :3] == pytest.approx([850.0] * 3)
+
+
+def test_a_rotated_or_sheared_raster_without_a_window_gets_the_rectangle_inside_its_posts(tmp_path):
+    from affine import Affine
+
+    e0, n0, res = 400000.0, 5500000.0, 30.0
+    th = math.radians(20.0)
+    cols, rows = np.meshgrid(np.arange(120) + 0.5, np.arange(110) + 0.5)
+    for name, tf in (("rot", Affine(res * math.cos(th), res * math.sin(th), e0, res * math.sin(th),
+                                     -res * math.cos(th), n0)),
+                     ("shear", Affine(res, 5.0, e0, 0.0, -res, n0))):
+        east = tf.a * cols + tf.b * rows + tf.c
+        north = tf.d * cols + tf.e * rows + tf.f
+        z = 300.0 + 0.02 * (east - e0) - 0.01 * (north - n0)  # a plane: known everywhere
+        path = _write_tif(tmp_path / f"{name}.tif", z, tf, "EPSG:32633")
+        d = _dem_dict(path)
+        d["world"] = {"cell_m": [60.0, 60.0, 20.0], "top_m": 900.0}
+        d["mission"] = {"start_m": [300.0, 300.0, 850.0], "goal_m": [1200.0, 1000.0, 850.0], "clearance_m": 40.0}
+        sc = Scenario.from_dict(d, source="ok.toml")
+        w, h = sc.world.size_m[:2]
+        assert w > 1500.0 and h > 1500.0, (name, w, h)
+        xs = np.linspace(0.0, w, 7)
+        ys = np.linspace(0.0, h, 7)
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        ex, ny_ = X + sc.geo.origin_x, Y + sc.geo.origin_y
+        want = 300.0 + 0.02 * (ex - e0) - 0.01 * (ny_ - n0)
+        # (GDAL's warper places source pixels to 0.125 pixel, 3.75 m here, on a slope of 0.022: <= 0.09 m)
+        assert np.abs(sc.terrain.height(X, Y) - want).max() < 0.1, name
+
+
+def test_a_geographic_raster_across_the_antimeridian_loads_whole_or_in_part(tmp_path):
+    from affine import Affine
+
+    w_, h_, dl, dp = 130, 120, 0.0003, 0.00027
+    z = 300.0 + 50.0 * np.sin(np.arange(w_)[None, :] / 10.0) + 0.0 * np.arange(h_)[:, None]
+    path = _write_tif(tmp_path / "anti.tif", z, Affine(dl, 0, 179.98, 0, -dp, -17.0 + h_ * dp), "EPSG:4326")
+
+    def truth(lon):
+        lon = np.where(lon < 0.0, lon + 360.0, lon)
+        return 300.0 + 50.0 * np.sin(((lon - 179.98) / dl - 0.5) / 10.0)
+
+    for window, west_of_180 in (({}, True), ({"bounds": [180.0005, -16.9995, 180.018, -16.971]}, False),
+                                ({"bounds_lonlat": [-179.9995, -16.9995, -179.982, -16.971]}, False)):
+        d = _dem_dict(path, **window)
+        d["world"] = {"cell_m": [60.0, 60.0, 20.0], "top_m": 900.0}
+        d["mission"] = {"start_m": [100.0, 100.0, 450.0], "goal_m": [1000.0, 1000.0, 450.0], "clearance_m": 40.0}
+        sc = Scenario.from_dict(d, source="ok.toml")
+        sx, sy = sc.world.size_m[:2]
+        rng = np.random.default_rng(0)
+        p = np.column_stack([rng.uniform(0, sx, 500), rng.uniform(0, sy, 500), np.zeros(500)])
+        lla = sc.geo.to_lonlat_alt(p)
+        assert np.abs(sc.terrain.height(p[:, 0], p[:, 1]) - truth(lla[:, 0])).max() < 0.1, window
+        if not window:  # the whole raster: both sides of the antimeridian
+            assert lla[:, 0].min() < -179.99 and lla[:, 0].max() > 179.99 and sx > 3500.0
+        else:
+            assert (lla[:, 0] < 0.0).all()
+
+
+def test_tiny_and_truncated_rasters_say_what_is_wrong_with_the_file(tmp_path, hills_tif):
+    one = _write_tif(tmp_path / "one.tif", np.array([[5.0]]), from_origin(400000.0, 5500000.0, 100.0, 100.0),
+                     "EPSG:32633")
+    msg = refused(_dem_dict(one))
+    assert "terrain.dem:" in msg and "1 x 1 posts" in msg and "at least 4" in msg
+    head = tmp_path / "head.tif"
+    head.write_bytes(hills_tif.read_bytes()[:200])
+    for extra in ({}, {"crs": "EPSG:32616"}):
+        msg = refused(_dem_dict(head, **extra))
+        assert "damaged or truncated" in msg, msg

@@ -84,6 +84,10 @@ _N_MAX = 41
 # Largest patch side around one narrow peak.
 _PATCH_MAX = 1025
 
+# max over u of |H_n(u)| exp(-u^2) for the Hermite polynomials H_0..H_3 (1, 2u, 4u^2 - 2, 8u^3 - 12u):
+# 1, sqrt(2) e^-1/2, 2 (at 0), 3.90357 (at u = 0.5246; rounded up)
+_HERMITE_MAX = (1.0, math.sqrt(2.0) * math.exp(-0.5) * (1.0 + 1e-12), 2.0, 3.9036)
+
 # A peak whose normalised distance from the search disc exceeds this adds less
 # than h * exp(-30) ~ 1e-13 h to any height there: dropped from the search.
 _PRUNE2 = 30.0
@@ -367,7 +371,9 @@ class PeakTerrain(TerrainModel):
 
     def slope_upper_grid(self, xs, ys, radius_m: float) -> np.ndarray:
         """|grad h| at each node plus a Taylor bound of its growth within ``radius_m``:
-        slope + r (|Hessian| + r T3), with T3 a bound of the third derivatives anywhere."""
+        slope + r (|Hessian| + r T3), with T3 a bound of the third derivatives on the square of
+        half-width r around the node (:meth:`_third_derivative_grid`: local, so a needle or a pit
+        raises the bound only near itself)."""
         xs = np.asarray(xs, dtype=float)
         ys = np.asarray(ys, dtype=float)
         if len(self.peaks) == 0:
@@ -399,13 +405,47 @@ class PeakTerrain(TerrainModel):
         np.add(hxx, hxy, out=hxx)
         del hxy
         hess = np.sqrt(hxx, out=hxx)
-        # third derivatives of one peak are bounded by 5 h / s_min^3 per entry (8 entries)
-        t3 = float(np.sum(np.abs(w) * math.sqrt(8.0) * 5.0 / np.minimum(p[:, 3], p[:, 4]) ** 3))
         rad = float(radius_m)
-        hess += rad * t3
+        t3 = self._third_derivative_grid(xs, ys, rad)
+        t3 *= rad
+        hess += t3
         hess *= rad
         slope += hess
         return slope
+
+    def _third_derivative_grid(self, xs, ys, radius_m: float) -> np.ndarray:
+        """A bound of the third-derivative tensor's norm of the height on the square of half-width
+        ``radius_m`` around each node of xs x ys.
+
+        For one peak h exp(-u^2) exp(-v^2) (u = dx / sx, v = dy / sy) the entry d^(a+b) / dx^a dy^b
+        (a + b = 3) is h H_a(u) e^(-u^2) H_b(v) e^(-v^2) / (sx^a sy^b) up to sign, with the Hermite
+        polynomials H_0..H_3 = 1, 2u, 4u^2 - 2, 8u^3 - 12u. On |u - u0| <= r / sx each factor
+        |H_n(u)| e^(-u^2) is at most min(M_n, A_n(U) e^(-Umin^2)), with U, Umin the largest and
+        smallest |u| there, A_n a bound of |H_n| on [-U, U] and M_n its maximum anywhere. The
+        Frobenius norm (xxx, 3 x xxy, 3 x xyy, yyy) is at most E30 + sqrt(3) (E21 + E12) + E03, and
+        the peaks' bounds add: four products of per-axis factors."""
+        p = self.peaks
+        r = float(radius_m)
+        w = np.abs(p[:, PH])
+
+        def factors(coord, c, s):
+            u0 = np.abs(coord[None, :] - c[:, None]) / s[:, None]
+            big = u0 + r / s[:, None]
+            small = np.maximum(u0 - r / s[:, None], 0.0)
+            e = np.exp(-small * small)
+            f1 = np.minimum(_HERMITE_MAX[1], 2.0 * big * e)
+            f2 = np.minimum(_HERMITE_MAX[2], np.maximum(2.0, 4.0 * big * big - 2.0) * e)
+            f3 = np.minimum(_HERMITE_MAX[3], (8.0 * big * big + 12.0) * big * e)
+            return e, f1 / s[:, None], f2 / s[:, None] ** 2, f3 / s[:, None] ** 3
+
+        x0, x1, x2, x3 = factors(np.asarray(xs, dtype=float), p[:, PX], p[:, PSX])
+        y0, y1, y2, y3 = factors(np.asarray(ys, dtype=float), p[:, PY], p[:, PSY])
+        root3 = math.sqrt(3.0)
+        t3 = (x3.T * w) @ y0
+        t3 += (x0.T * w) @ y3
+        t3 += (x2.T * (root3 * w)) @ y1
+        t3 += (x1.T * (root3 * w)) @ y2
+        return t3
 
     def hessian_bound(self) -> float:
         """An upper bound of the spectral norm of the Hessian of height, anywhere.

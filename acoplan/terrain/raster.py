@@ -1433,7 +1433,15 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         dtype = np.dtype(ds.dtypes[spec.band - 1])
         if dtype.kind not in "iuf":
             raise DemError(("terrain.band", f"band {spec.band} of {path} holds {dtype} values, not elevations"))
+        if ds.width < 4 or ds.height < 4:
+            raise DemError(("terrain.dem", f"{path} has {ds.width} x {ds.height} posts; the bicubic spline needs "
+                                           f"at least 4 along each axis"))
         user = CRS.from_user_input(spec.crs) if spec.crs is not None else None
+        if ds.crs is None or not ds.crs.to_wkt() or ds.transform.is_identity:
+            # a file cut short in its header loses its georeferencing tags first: say that it is
+            # damaged (its first and last posts unreadable) rather than ask for a CRS
+            for col, row in ((0, 0), (ds.width - 1, ds.height - 1)):
+                _read_posts(ds, spec.band, Window(col, row, 1, 1))
         if ds.crs is None or not ds.crs.to_wkt():
             if user is None:
                 raise DemError(("terrain.dem", f"{path} has no coordinate reference system: give terrain.crs "
@@ -1455,6 +1463,14 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         corners_px = np.array([[0.5, 0.5], [W - 0.5, 0.5], [0.5, H - 0.5], [W - 0.5, H - 0.5]])
         cxy = np.array([_apply(tf, *c) for c in corners_px])
         exy = np.array([_apply(tf, *c) for c in ((0, 0), (W, 0), (0, H), (W, H))])
+        src_name = src.name
+        if src.is_geographic and (exy[:, 0].max() > 180.0 or exy[:, 0].min() < -180.0):
+            # across the antimeridian (a mosaic written as 179.9 .. 180.1): longitudes out of every
+            # transformation continue around the raster's centre instead of jumping by 360 degrees
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # (PROJ strings may drop a datum's details)
+                src = CRS.from_proj4(f"{src.to_proj4()} +lon_wrap={float(exy[:, 0].mean()):.12g}")
+            src_name = f"{src_name} (longitudes continued across the antimeridian)"
         post_hull = (cxy[:, 0].min(), cxy[:, 1].min(), cxy[:, 0].max(), cxy[:, 1].max())
         pixel_hull = (exy[:, 0].min(), exy[:, 1].min(), exy[:, 0].max(), exy[:, 1].max())
         to_ll = Transformer.from_crs(src, CRS.from_user_input("EPSG:4326"), always_xy=True)
@@ -1468,8 +1484,12 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
             elif spec.bounds_lonlat is not None:
                 win_src = _inscribed(_transform_edges(from_ll, _edges(*spec.bounds_lonlat)))
                 win_key = "terrain.bounds_lonlat"
-            else:
+            elif axis_aligned:
                 win_src = tuple(float(v) for v in post_hull)
+                win_key = "terrain.dem"
+            else:
+                # rotated or sheared: the box around its posts reaches outside them
+                win_src = _inside_posts(tf, W, H)
                 win_key = "terrain.dem"
         except Exception as exc:  # pyproj: a point it cannot project
             raise DemError(("terrain.bounds_lonlat", f"cannot be expressed in the raster's CRS ({src.name}): "
@@ -1507,11 +1527,35 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         direct = same and (spec.resample_m is None or
                            (abs(spec.resample_m - spacing_src[0]) <= 1e-9 * spacing_src[0] and
                             abs(spec.resample_m - spacing_src[1]) <= 1e-9 * spacing_src[1]))
-        common = dict(file=path, band=spec.band, source_crs=src.name, frame_crs=dst.name, frame=why)
+        common = dict(file=path, band=spec.band, source_crs=src_name, frame_crs=dst.name, frame=why)
         if direct:
             return _read_direct(ds, spec, src, (wx0, wy0, wx1, wy1), cell_m, top_m, max_nodes, common)
         return _read_resampled(ds, spec, src, dst, (wx0, wy0, wx1, wy1), win_key, cell_m, top_m, max_nodes, common,
                                Transformer, CRS, Window, GeoFrame)
+
+
+def _inside_posts(tf, W: int, H: int) -> tuple[float, float, float, float]:
+    """The default window of a rotated or sheared raster: the largest rectangle of the posts' bounding
+    box's proportions, centred on the parallelogram of its post centres, that lies inside it."""
+    corners = np.array([_apply(tf, *c) for c in ((0.5, 0.5), (W - 0.5, 0.5), (W - 0.5, H - 0.5), (0.5, H - 0.5))])
+    centre = corners.mean(axis=0)
+    half = 0.5 * (corners.max(axis=0) - corners.min(axis=0))
+
+    def inside(s):
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                col, row = _unapply(tf, centre[0] + sx * s * half[0], centre[1] + sy * s * half[1])
+                if not (0.5 <= col <= W - 0.5 and 0.5 <= row <= H - 0.5):
+                    return False
+        return True
+
+    lo, hi = 0.0, 1.0
+    for _ in range(60):  # the parallelogram is convex: a rectangle is inside when its corners are
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if inside(mid) else (lo, mid)
+    s = lo * (1.0 - 1e-9)
+    return (float(centre[0] - s * half[0]), float(centre[1] - s * half[1]), float(centre[0] + s * half[0]),
+            float(centre[1] + s * half[1]))
 
 
 def _apply(tf, x, y):
@@ -1542,7 +1586,9 @@ def _planar_enough(src, to_ll, win) -> bool:
         lon, lat = to_ll.transform(xs, ys, errcheck=True)
         f = proj.get_factors(lon, lat, errcheck=True)
         scales = np.concatenate([np.atleast_1d(f.meridional_scale), np.atleast_1d(f.parallel_scale)])
-        conformal = np.all(np.abs(np.atleast_1d(f.angular_distortion)) < 1e-6)
+        # pyproj's angular distortion is in degrees and, for transverse Mercator, numerical noise of ~1.5e-6
+        # (UTM, ETRS89 / UTM): 1e-4 deg (2e-6 rad, 2 cm over 10 km) tells conformal from not
+        conformal = np.all(np.abs(np.atleast_1d(f.angular_distortion)) < 1e-4)
         return bool(conformal and np.all(np.abs(scales - 1.0) <= MAX_SCALE_ERROR))
     except Exception:
         return False
@@ -1742,7 +1788,12 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
             raise _nodata_problem(~ok & foot, where, int(foot.sum()))
         filled = int((~ok & foot).sum())
     if not ok.all():
-        z = _fill(z, ok)
+        if spec.fill_nodata:
+            z = _fill(z, ok)
+        else:
+            # nodata beyond the posts' footprint, in the margin read for the kernel: left out of it
+            # (the warper skips nodata pixels), not filled and blended into the border posts
+            z = np.where(ok, z, np.nan)
     down = res >= 1.5 * src_m
     resampling = Resampling.average if down else Resampling.cubic
     from affine import Affine
