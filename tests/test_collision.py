@@ -87,3 +87,17 @@ def test_window_max_equals_scipy_maximum_filter():
         for half in [0, 1, 2, 3, 7, 10, 37, 200]:
             want = maximum_filter(a, size=2 * half + 1, mode="nearest")
             assert np.array_equal(_window_max(_window_max(a, half, 0), half, 1), want), (shape, half)
+
+
+def test_an_uncertified_segment_whose_samples_keep_the_clearance_says_so(small):
+    """A model that stops bisecting at 5 km cannot certify a 2 km segment over the hill, though every
+    sample keeps the clearance: the message says it could not be certified, not that it comes closer."""
+    from acoplan.collision import ClearanceModel
+
+    coarse = ClearanceModel(small.terrain, small.size, small.clearance_m, resolution_m=5000.0)
+    z = float(small.terrain.height(1000.0, 1000.0)) + small.clearance_m + 60.0
+    seg = np.array([[0.0, 1000.0, z], [2000.0, 1000.0, z]])
+    chk = check_path(small, seg, model=coarse)
+    assert not chk.collision_free and chk.min_clearance_m > small.clearance_m
+    assert "could not be certified to keep" in chk.message and "comes closer" not in chk.message
+    assert check_path(small, seg).collision_free  # the scenario's own model certifies it
