@@ -969,7 +969,7 @@ class Scenario:
             elif lonlat is not None:
                 msg = f"{list(lonlat)} (lon, lat, alt) is at {[round(float(v), 3) for v in p]} m: {msg}"
             return [msg]
-        gap = float(self.terrain.vertical_gap(p)[0])
+        gap = float(p[2] - self.terrain.height_light(p[0], p[1]))  # (numpy: loading compiles nothing)
         if gap < 0:
             return [f"{list(pt)} is {-gap:.1f} m under the terrain surface (terrain height {p[2] - gap:.1f} m there)"]
         if self._surely_clear(p, gap):

@@ -740,3 +740,17 @@ def test_tiny_and_truncated_rasters_say_what_is_wrong_with_the_file(tmp_path, hi
     for extra in ({}, {"crs": "EPSG:32616"}):
         msg = refused(_dem_dict(head, **extra))
         assert "damaged or truncated" in msg, msg
+
+
+def test_the_validation_heights_are_the_kernels_surface():
+    """height_light (numpy, what loading a scenario uses) and height (compiled) are one surface, inside
+    the posts, outside them (clamped) and under the sea clip."""
+    for seed, sea in ((1, True), (2, False)):
+        t = random_terrain(seed, 9, 11, 40.0, 200.0, 30.0, sea, rough=0.5)
+        x0, x1, y0, y1 = t.extent_m
+        rng = np.random.default_rng(seed)
+        x = rng.uniform(x0 - 200.0, x1 + 200.0, 3000)
+        y = rng.uniform(y0 - 200.0, y1 + 200.0, 3000)
+        x[:9] = np.asarray(t.posts_x)[:9]  # on post and cell edges too
+        assert np.abs(t.height_light(x, y) - t.height(x, y)).max() < 1e-9
+        assert t.height_light(x[:6].reshape(2, 3), y[:6].reshape(2, 3)).shape == (2, 3)

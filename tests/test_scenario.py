@@ -117,7 +117,9 @@ def test_quick_clearance_check_never_claims_too_much():
 
 
 def test_loading_a_scenario_compiles_nothing(tmp_path):
-    """Loading and validating a scenario runs no compiled kernel: with an empty numba cache it compiles none."""
+    """Loading and validating a scenario runs no compiled kernel: with an empty numba cache it compiles none
+    (a DEM world's per-cell bound tables are made by its first world, its start and goal checked with the
+    spline's polynomials in numpy)."""
     import os
     import subprocess
     import sys
@@ -130,7 +132,7 @@ def test_loading_a_scenario_compiles_nothing(tmp_path):
             "    def on_end(self, e): pass\n"
             "event.register('numba:compile', L())\n"
             "import acoplan\n"
-            "for s in ('complex', 'simple'):\n"
+            "for s in ('complex', 'simple', 'jacksboro'):\n"
             "    acoplan.Scenario.load(s)\n"
             "print('COMPILED', n)\n")
     root = Path(__file__).resolve().parents[1]

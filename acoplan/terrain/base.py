@@ -229,6 +229,11 @@ class TerrainModel:
         q = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
         return for_data(heights_kernel, self.data)(self.data, q)
 
+    def height_light(self, x, y) -> np.ndarray:
+        """h(x, y) without compiling anything (a few points: validating a scenario's start and goal);
+        a kind whose :meth:`height` is compiled overrides it with a numpy evaluation."""
+        return self.height(x, y)
+
     def vertical_gap(self, points) -> np.ndarray:
         """z - h(x, y): an upper bound of the Euclidean clearance."""
         p = _points(points)

@@ -282,7 +282,7 @@ def raster_piece_bounds(terrain, ci, cj, u0, u1, v0, v1):
     rounding allowance, clipped at 0 with the sea surface."""
     from .raster import spline_cells
 
-    d = terrain.data
+    d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     ci = np.asarray(ci, dtype=np.int64)
     cj = np.asarray(cj, dtype=np.int64)
     P = spline_cells(d, ci, cj)  # (R, 4, 4): h = sum P[a, b] u^a v^b
@@ -301,7 +301,7 @@ def raster_piece_bounds(terrain, ci, cj, u0, u1, v0, v1):
 
 def _raster_pieces(terrain, x0, x1, y0, y1):
     """The pieces (rect in world metres (R, 4), cell indices (R, 2)) of a rectangle, clamped to the posts."""
-    d = terrain.data
+    d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     cx, cy = np.asarray(d.cx), np.asarray(d.cy)
     x0, x1 = np.clip([x0, x1], cx[0], cx[-1])
     y0, y1 = np.clip([y0, y1], cy[0], cy[-1])
@@ -319,7 +319,7 @@ def _raster_pieces(terrain, x0, x1, y0, y1):
 
 
 def _raster_rect_bounds(terrain, rects, cells):
-    d = terrain.data
+    d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     cx, cy = np.asarray(d.cx), np.asarray(d.cy)
     I, J = cells[:, 0], cells[:, 1]
     wx = cx[I + 1] - cx[I]
@@ -341,7 +341,7 @@ def raster_height_range(terrain, x0, x1, y0, y1, tol_m: float = 0.5) -> tuple[fl
         return _raster_rect_bounds(terrain, r, aux)
 
     def value_fn(x, y):
-        return terrain.height(x, y)
+        return terrain.height_light(x, y)
 
     tol = max(float(tol_m), 0.0)
     return (_branch_and_bound(rects, cells, bound_fn, value_fn, tol, False),
@@ -365,7 +365,7 @@ def _subbox_blocks(nx: int, ny: int, sub: int, rows: int = 64):
 def raster_subbox_bounds(terrain, sub: int = 2):
     """(x edges, y edges, lo, hi): the spline cells split ``sub`` x ``sub``, with the Bernstein bounds of
     each sub-box (the natural bound grid of a raster)."""
-    d = terrain.data
+    d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     cx, cy = np.asarray(d.cx), np.asarray(d.cy)
     sub = max(int(sub), 1)
     frac = np.arange(sub) / sub
@@ -397,7 +397,7 @@ def raster_subbox_slope_tables(terrain, sub: int = 2, with_bounds: bool = False)
     :func:`raster_subbox_bounds` (the same numbers) computed in the same pass."""
     from .raster import spline_cells
 
-    d = terrain.data
+    d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     cx, cy = np.asarray(d.cx), np.asarray(d.cy)
     sub = max(int(sub), 1)
     nx, ny = (len(cx) - 1) * sub, (len(cy) - 1) * sub
@@ -577,7 +577,7 @@ def bound_grid(terrain, x0, x1, y0, y1, cell_m: float | None = None) -> BoundGri
     ``cell_m`` (default: the kind's feature size / 40, at most 10 m)."""
     if getattr(terrain, "kind", None) == "raster":
         # sub-boxes of at most ~cell_m (default 10 m), 2..8 per spline cell side
-        d = terrain.data
+        d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
         w = float(max(np.diff(np.asarray(d.cx)).max(), np.diff(np.asarray(d.cy)).max()))
         sub = int(np.clip(math.ceil(w / 2.0 / (float(cell_m) if cell_m else 10.0)), 2, 8))
         xe, ye, lo, hi, slopes = raster_subbox_slope_tables(terrain, sub, with_bounds=True)

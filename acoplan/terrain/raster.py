@@ -65,6 +65,7 @@ import collections
 import dataclasses
 import hashlib
 import math
+import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -75,6 +76,9 @@ from .base import TerrainModel, t_foot, t_height, t_height_grad
 from .jit import cached_kind
 
 __all__ = ["RasterData", "RasterTerrain", "DemSpec", "DemWorld", "DemError", "read_dem", "spline_cells", "MAX_POSTS"]
+
+
+_TABLES_LOCK = threading.Lock()
 
 
 @cached_kind
@@ -1105,24 +1109,68 @@ class RasterTerrain(TerrainModel):
         cy, my = _basis_monomials(ty)
         coef = np.ascontiguousarray(np.asarray(c, dtype=np.float64).reshape(nx, ny))
         ncx, ncy = len(cx) - 1, len(cy) - 1
-        hlo = np.empty((ncx, ncy))
-        hhi = np.empty((ncx, ncy))
         # sub-boxes per cell side for the slope bounds: fine against the cells, bounded in count
         self._sub = 4 if ncx * ncy * 16 <= 4_000_000 else (2 if ncx * ncy * 4 <= 4_000_000 else 1)
-        slope = np.empty((ncx * self._sub, ncy * self._sub))
-        _cell_tables(cx, cy, mx, my, coef, self._sub, self.sea_surface, hlo, hhi, slope)
-        proto = RasterData(self.x0, self.y0, self.dx, self.dy, cx, cy, mx, my, coef, hlo, hhi, self.sea_surface)
-        self.data = proto
-        frac = np.arange(self._sub) / self._sub
-        ex = np.concatenate([(cx[:-1, None] + np.diff(cx)[:, None] * frac[None, :]).ravel(), cx[-1:]])
-        ey = np.concatenate([(cy[:-1, None] + np.diff(cy)[:, None] * frac[None, :]).ravel(), cy[-1:]])
-        self._slope_tab = (slope, ex, ey)
+        # The spline alone (what numpy code needs: Bernstein bounds, the validation's heights); the
+        # compiled kernels' data adds per-cell bound tables, made by compiled code on first use, so
+        # that loading a scenario compiles nothing (its start and goal are checked with the spline).
+        empty = np.empty((0, 0))
+        self.spline = RasterData(self.x0, self.y0, self.dx, self.dy, cx, cy, mx, my, coef, empty, empty,
+                                 self.sea_surface)
+        self._data = None
+        self._slope_tab = None
         h = hashlib.sha256()
         h.update(np.array([nx, ny], dtype=np.int64).tobytes())
         h.update(np.array([self.x0, self.y0, self.dx, self.dy], dtype=np.float64).tobytes())
         h.update(b"sea" if self.sea_surface else b"raw")
         h.update(z.tobytes())
         self._digest = h.hexdigest()
+
+    @property
+    def data(self) -> RasterData:
+        """What the compiled kernels get: the spline and its per-cell height bounds (made once)."""
+        d = self._data
+        if d is None:
+            with _TABLES_LOCK:
+                d = self._data
+                if d is None:
+                    d = self._make_tables()
+        return d
+
+    def _make_tables(self) -> RasterData:
+        sp = self.spline
+        ncx, ncy = len(sp.cx) - 1, len(sp.cy) - 1
+        hlo = np.empty((ncx, ncy))
+        hhi = np.empty((ncx, ncy))
+        slope = np.empty((ncx * self._sub, ncy * self._sub))
+        _cell_tables(sp.cx, sp.cy, sp.mx, sp.my, sp.coef, self._sub, self.sea_surface, hlo, hhi, slope)
+        frac = np.arange(self._sub) / self._sub
+        ex = np.concatenate([(sp.cx[:-1, None] + np.diff(sp.cx)[:, None] * frac[None, :]).ravel(), sp.cx[-1:]])
+        ey = np.concatenate([(sp.cy[:-1, None] + np.diff(sp.cy)[:, None] * frac[None, :]).ravel(), sp.cy[-1:]])
+        self._slope_tab = (slope, ex, ey)
+        self._data = sp._replace(hlo=hlo, hhi=hhi)
+        return self._data
+
+    def height_light(self, x, y) -> np.ndarray:
+        """h(x, y) from the spline's cell polynomials in numpy (no compiled kernel: what validating a
+        scenario's start and goal uses); the same surface as :meth:`height` to ~1e-12 m."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        sp = self.spline
+
+        def locate(edges, v):
+            # as the kernels' _locate: clamped to the first and last cells outside the edges
+            c = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, len(edges) - 2)
+            return c, np.clip((v - edges[c]) / (edges[c + 1] - edges[c]), 0.0, 1.0)
+
+        ci, u = locate(np.asarray(sp.cx), x.ravel())
+        cj, v = locate(np.asarray(sp.cy), y.ravel())
+        P = spline_cells(sp, ci, cj)
+        pu = u[:, None] ** np.arange(4)
+        pv = v[:, None] ** np.arange(4)
+        h = np.einsum("na,nab,nb->n", pu, P, pv)
+        if sp.sea:
+            h = np.maximum(h, 0.0)
+        return h.reshape(x.shape)
 
     # -- identity ----------------------------------------------------------------------------------
     @property
@@ -1179,6 +1227,8 @@ class RasterTerrain(TerrainModel):
     # -- rigorous slope bounds -------------------------------------------------------------------------
     def _slope_table(self):
         """Upper bounds of |grad h| on sub-boxes of the spline cells: (table, x edges, y edges)."""
+        if self._slope_tab is None:
+            self.data  # noqa: B018 (made with the kernels' tables)
         return self._slope_tab
 
     def slope_upper_grid(self, xs, ys, radius_m: float) -> np.ndarray:
@@ -1220,7 +1270,7 @@ class RasterTerrain(TerrainModel):
 
     def spline_hessian_bound(self) -> float:
         """An upper bound of the Hessian's spectral norm of the spline inside the post grid."""
-        d = self.data
+        d = self.spline
         ncx, ncy = len(d.cx) - 1, len(d.cy) - 1
         out = 0.0
         iy = np.arange(ncy)
