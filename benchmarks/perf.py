@@ -505,12 +505,22 @@ def replan_bench(name: str = "complex", cell: float = 100.0, n_starts: int = 10,
     import acoplan
 
     sc = load(name, cell)
-    world = acoplan.World(sc)
-    t = time.perf_counter()
-    world.grid
-    world.core("grid26")
-    world.problem().get("layered")
-    build_s = time.perf_counter() - t
+    # the build three times, each a fresh world (the machine's speed varies from one build to the next):
+    # the medians of the wall time, of the CPU time and of each stage
+    builds = []
+    for _ in range(3):
+        world = acoplan.World(sc)
+        w0, c0 = time.perf_counter(), time.process_time()
+        parts = {}
+        for stage, fn in (("model", lambda: world.model), ("grid", lambda: world.grid),
+                          ("grid26", lambda: world.core("grid26")), ("layered", lambda: world.problem().get("layered"))):
+            t = time.perf_counter()
+            fn()
+            parts[stage] = time.perf_counter() - t
+        builds.append((time.perf_counter() - w0, time.process_time() - c0, parts))
+    build_s = float(np.median([b[0] for b in builds]))
+    build_cpu_s = float(np.median([b[1] for b in builds]))
+    build = {k: float(np.median([b[2][k] for b in builds])) for k in builds[0][2]}
     for planner in ("astar", "astar-layered", "aco-proposed"):
         acoplan.plan(world.problem(), planner, seed=0)  # the eta cache and the kernels warm
     rng = np.random.default_rng(seed)
@@ -526,7 +536,6 @@ def replan_bench(name: str = "complex", cell: float = 100.0, n_starts: int = 10,
     # graph is built once (the first query that needs it), then shared
     for p in starts:
         world.problem(start_m=p).get("layered")
-    build = dict(world.build_time_s)
     before = dict(world.builds)
     rows = {}
     for planner in ("astar", "astar-layered", "aco-proposed"):
@@ -540,8 +549,9 @@ def replan_bench(name: str = "complex", cell: float = 100.0, n_starts: int = 10,
         rows[planner] = dict(median_s=float(np.median(ts)), max_s=float(np.max(ts)))
     if dict(world.builds) != before:
         raise AssertionError(f"a replan rebuilt part of the world: {before} -> {dict(world.builds)}")
-    return dict(scenario=name, cell_m=cell, nodes=int(world.n_nodes), build_s=build_s,
-                build_parts_s=build, layered_graphs=int(world.builds["layered"]), queries=n_starts, replan=rows)
+    return dict(scenario=name, cell_m=cell, nodes=int(world.n_nodes), build_s=build_s, build_cpu_s=build_cpu_s,
+                build_walls_s=[b[0] for b in builds], build_parts_s=build,
+                layered_graphs=int(world.builds["layered"]), queries=n_starts, replan=rows)
 
 
 def _warm_kernels():
@@ -960,10 +970,12 @@ def goals(data: dict) -> list[tuple[str, str, str, str]]:
                      f"world built once in {r['build_s']:.2f} s (model, grid, both graphs)"))
     for r in data.get("replan", []):
         goal = GOAL_BUILD_100_S if r["cell_m"] == 100.0 else GOAL_BUILD_50_S
+        walls = r.get("build_walls_s") or [r["build_s"]]
         rows.append((f"world build complex {r['cell_m']:g} m (model, grid, both graphs) <= {goal:g} s",
-                     f"{r['build_s']:.2f} s", "met" if r["build_s"] <= goal else
-                     f"NOT met (gap {r['build_s'] / goal:.1f}x)",
-                     ", ".join(f"{k} {v:.2f} s" for k, v in r["build_parts_s"].items())))
+                     f"{r['build_s']:.2f} s (median of {len(walls)}: {', '.join(f'{w:.2f}' for w in walls)})",
+                     "met" if r["build_s"] <= goal else f"NOT met (gap {r['build_s'] / goal:.1f}x)",
+                     ", ".join(f"{k} {v:.2f} s" for k, v in r["build_parts_s"].items())
+                     + (f"; CPU {r['build_cpu_s']:.2f} s" if "build_cpu_s" in r else "")))
     wu = data.get("warmup") or {}
     for kind, goal, label in (("cached", GOAL_WARM_FIRST_ASTAR_S, "warm-cache process"),
                               ("cold", GOAL_COLD_FIRST_ASTAR_S, "fresh install (empty numba cache)")):
