@@ -171,7 +171,7 @@ def test_peak_slope_bounds_hold_near_needles_and_far_from_them(peaks, radius, da
     xs = np.concatenate([px + np.linspace(-3, 3, 7) * max(radius, 1.0), np.linspace(-500, 2500, 5)])
     ys = np.concatenate([py + np.linspace(-3, 3, 7) * max(radius, 1.0), np.linspace(-500, 2500, 5)])
     up = t.slope_upper_grid(xs, ys, radius)
-    t3 = t._third_derivative_grid(xs, ys, radius)
+    t3 = t._third_derivative_grid(t.peaks, xs, ys, radius)
     rng = np.random.default_rng(data.draw(st.integers(0, 2**31)))
     s_min = float(np.array(peaks)[:, 3:5].min())
     for i in range(len(xs)):
@@ -206,3 +206,22 @@ def test_a_needle_far_away_leaves_the_ceiling_certifiable():
         assert chk.collision_free and chk.under_ceiling, chk.message
         r = acoplan.plan(sc, "astar")
         assert r.success, r.message
+
+
+def test_a_segment_next_to_a_thin_mast_is_certified_under_the_ceiling():
+    """A 2 m wide, 70 m mast: its Taylor terms (Hessian, third derivatives) at the slope raster's
+    radius exceeded its steepest slope (30) three times, so a segment 10-40 m away and 11 m under the
+    ceiling could not be certified; the mast's own slope bound on the disc (radial profile) can."""
+    d = {"name": "mast", "world": {"size_m": [1000.0, 1000.0, 300.0], "cell_m": 20.0},
+         "terrain": {"base_m": 0.0, "peaks": [{"x_m": 500.0, "y_m": 500.0, "h_m": 70.0, "sx_m": 2.0, "sy_m": 2.0}]},
+         "mission": {"start_m": [100.0, 100.0, 40.0], "goal_m": [900.0, 900.0, 40.0], "clearance_m": 12.0},
+         "vehicle": {"v_max_mps": 10.0, "a_max_mps2": 3.0, "min_turn_radius_m": 50.0, "max_agl_m": 70.0}}
+    sc = Scenario.from_dict(d, source="mast.toml")
+    for r in (10.0, 20.0, 40.0):
+        chk = acoplan.check_path(sc, np.array([[500.0 - r, 480.0, 59.0], [500.0 - r, 484.0, 59.0]]))
+        assert chk.collision_free and chk.under_ceiling, (r, chk.message)
+    # and the bound still holds at the mast's flank
+    xs = 500.0 + np.linspace(-6.0, 6.0, 25)
+    up = sc.terrain.slope_upper_grid(xs, np.array([500.0]), 0.7)
+    gx, gy = sc.terrain.gradient(xs, np.full_like(xs, 500.0))
+    assert (np.hypot(gx, gy) <= up[:, 0]).all() and up.max() < 31.0

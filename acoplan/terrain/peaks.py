@@ -285,6 +285,28 @@ def _ov_foot(data, px, py, pz, radius, n_stencil):
     return None
 
 
+def _add_narrow_slope(out, pk, xs, ys, r: float) -> None:
+    """Add to ``out`` (len(xs), len(ys)) a bound of one peak's |grad| on the disc of radius r around
+    each node. With rho the normalised distance (u^2 + v^2, u = dx / sx, v = dy / sy), the peak's
+    |grad| is |h| e^(-rho^2) |(2u / sx, 2v / sy)| <= |h| (2 / s_min) rho e^(-rho^2), and rho on the
+    disc lies in [rho0 - r / s_min, rho0 + r / s_min]; rho e^(-rho^2) is largest at 1 / sqrt(2).
+    Beyond rho = 6 (a box around the peak) it is at most 6 e^-36, added everywhere."""
+    px, py, h, sx, sy = (float(v) for v in pk)
+    smin = min(sx, sy)
+    k = 2.0 * abs(h) / smin
+    out += k * 6.0 * math.exp(-36.0)
+    reach = 6.0 + r / smin
+    ix = np.flatnonzero(np.abs(xs - px) <= reach * sx)
+    iy = np.flatnonzero(np.abs(ys - py) <= reach * sy)
+    if len(ix) == 0 or len(iy) == 0:
+        return
+    u = (xs[ix, None] - px) / sx
+    v = (ys[None, iy] - py) / sy
+    rho = np.sqrt(u * u + v * v)
+    peak_at = np.clip(math.sqrt(0.5), np.maximum(rho - r / smin, 0.0), rho + r / smin)
+    out[np.ix_(ix, iy)] += k * peak_at * np.exp(-peak_at * peak_at)
+
+
 class PeakTerrain(TerrainModel):
     """Peak-model terrain. All methods are vectorised over points.
 
@@ -370,15 +392,28 @@ class PeakTerrain(TerrainModel):
         return ex, ey
 
     def slope_upper_grid(self, xs, ys, radius_m: float) -> np.ndarray:
-        """|grad h| at each node plus a Taylor bound of its growth within ``radius_m``:
-        slope + r (|Hessian| + r T3), with T3 a bound of the third derivatives on the square of
-        half-width r around the node (:meth:`_third_derivative_grid`: local, so a needle or a pit
-        raises the bound only near itself)."""
+        """A bound of |grad h| within ``radius_m`` of each node: for the peaks wide against the radius,
+        |grad| at the node plus a Taylor bound of its growth, slope + r (|Hessian| + r T3), with T3 a
+        bound of their third derivatives on the square of half-width r around the node
+        (:meth:`_third_derivative_grid`: local, so a peak raises it only near itself); plus, for each
+        peak narrower than 20 r (a mast: there the Taylor terms exceed its steepest slope by far),
+        the largest slope that peak has on the disc, from its radial profile (:func:`_add_narrow_slope`)."""
         xs = np.asarray(xs, dtype=float)
         ys = np.asarray(ys, dtype=float)
         if len(self.peaks) == 0:
             return np.zeros((len(xs), len(ys)))
-        p = self.peaks
+        rad = float(radius_m)
+        narrow = np.minimum(self.peaks[:, PSX], self.peaks[:, PSY]) < 20.0 * rad
+        if not narrow.any():
+            return self._taylor_slope_grid(self.peaks, xs, ys, rad)
+        out = self._taylor_slope_grid(self.peaks[~narrow], xs, ys, rad) if (~narrow).any() else \
+            np.zeros((len(xs), len(ys)))
+        for pk in self.peaks[narrow]:
+            _add_narrow_slope(out, pk, xs, ys, rad)
+        return out
+
+    def _taylor_slope_grid(self, p, xs, ys, rad: float) -> np.ndarray:
+        """slope + r (|Hessian| + r T3) of the peaks ``p`` (rows as :attr:`peaks`)."""
         u = (xs[None, :] - p[:, 0, None]) / p[:, 3, None]
         v = (ys[None, :] - p[:, 1, None]) / p[:, 4, None]
         ex = np.exp(-u * u)
@@ -405,15 +440,14 @@ class PeakTerrain(TerrainModel):
         np.add(hxx, hxy, out=hxx)
         del hxy
         hess = np.sqrt(hxx, out=hxx)
-        rad = float(radius_m)
-        t3 = self._third_derivative_grid(xs, ys, rad)
+        t3 = self._third_derivative_grid(p, xs, ys, rad)
         t3 *= rad
         hess += t3
         hess *= rad
         slope += hess
         return slope
 
-    def _third_derivative_grid(self, xs, ys, radius_m: float) -> np.ndarray:
+    def _third_derivative_grid(self, p, xs, ys, radius_m: float) -> np.ndarray:
         """A bound of the third-derivative tensor's norm of the height on the square of half-width
         ``radius_m`` around each node of xs x ys.
 
@@ -423,8 +457,7 @@ class PeakTerrain(TerrainModel):
         |H_n(u)| e^(-u^2) is at most min(M_n, A_n(U) e^(-Umin^2)), with U, Umin the largest and
         smallest |u| there, A_n a bound of |H_n| on [-U, U] and M_n its maximum anywhere. The
         Frobenius norm (xxx, 3 x xxy, 3 x xyy, yyy) is at most E30 + sqrt(3) (E21 + E12) + E03, and
-        the peaks' bounds add: four products of per-axis factors."""
-        p = self.peaks
+        the peaks' bounds add: four products of per-axis factors (``p``: rows as :attr:`peaks`)."""
         r = float(radius_m)
         w = np.abs(p[:, PH])
 
