@@ -1150,7 +1150,9 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None, *, pheromone: bool =
                   bool(cfg.normal_evaporation), float(cfg.rho_constant), float(cfg.psi), float(cfg.sigma),
                   float(cfg.mu), float(cfg.rho_min), float(cfg.rho_max), win_d, win_x,
                   bool(cfg.local_update), float(cfg.varsigma), float(cfg.tau0), float(cfg.C), unit, kseed,
-                  float(cfg.q0), who, bool(cfg.tau_bounds), float(lo_ratio), int(cfg.tube_radius))
+                  float(cfg.q0), who, bool(cfg.tau_bounds), float(lo_ratio),
+                  # (a radius past the grid's extent is the whole plane: the same tube, no huge table)
+                  int(min(cfg.tube_radius, max(graph.grid.shape))))
     kernel_s = time.perf_counter() - t
     kernel_cpu_s = time.process_time() - c
     nodes, best, h_best, h_it, h_mean, h_fin, h_dead, steps, dead_at, cache[2], h_tube, ltau, G, lo = out

@@ -1037,6 +1037,25 @@ class Scenario:
 
         A DEM world's copy keeps its loaded raster unless the world, the DEM or the frame
         change (then the raster is loaded again, from the loader's cache when unchanged)."""
+        fields = {f.name for f in dataclasses.fields(self) if not f.name.startswith("_")}
+        unknown = sorted(set(changes) - fields)
+        if unknown:
+            raise TypeError(f"Scenario.replace: no field {', '.join(map(repr, unknown))} "
+                            f"(fields: {', '.join(sorted(fields))})")
+        # the structured fields take their own types (a table goes through from_dict)
+        for key, kind in (("world", World), ("vehicle", Vehicle), ("geo", GeoFrame), ("dem", DemSpec)):
+            if key in changes and not (changes[key] is None and key in ("geo", "dem")) \
+                    and not isinstance(changes[key], kind):
+                raise TypeError(f"Scenario.replace: {key} must be an instance of {kind.__module__}.{kind.__name__} "
+                                f"(or change the scenario's table: Scenario.from_dict), got "
+                                f"{type(changes[key]).__name__}")
+        if "peaks" in changes:
+            pk = changes["peaks"]
+            if not isinstance(pk, (tuple, list)) or not all(isinstance(p, Peak) for p in pk):
+                raise TypeError("Scenario.replace: peaks must be a sequence of acoplan.scenario.Peak, got "
+                                f"{type(pk).__name__}" + ("" if not isinstance(pk, (tuple, list)) else
+                                                          " holding " + ", ".join(sorted({type(p).__name__ for p in pk}))))
+            changes = {**changes, "peaks": tuple(pk)}
         sc = dataclasses.replace(self, **changes)
         if self.terrain_model is not None:
             sc.validate()

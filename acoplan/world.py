@@ -231,6 +231,9 @@ def _point(p, name: str) -> tuple[float, float, float]:
 def world_key(scenario: Scenario) -> tuple:
     """What a world depends on: the terrain's identity, the world box, the cells, the clearance
     and the ceiling above ground."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be an acoplan.Scenario (Scenario.load(name or path)), got "
+                        f"{type(scenario).__name__}")
     ceiling = scenario.vehicle.max_agl_m
     return (scenario.terrain.key, tuple(float(v) for v in scenario.world.size_m),
             tuple(float(v) for v in scenario.world.cell_m), float(scenario.clearance_m),

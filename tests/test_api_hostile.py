@@ -230,3 +230,56 @@ def test_booleans_are_not_numbers_numpy_scalars_are(sc):
     for spacing in (np.float64(5.0), np.float32(5.0), np.int64(5), 5):
         assert check_path(sc, p, spacing_m=spacing, max_samples=np.int32(10**6)) == ref
     assert metrics.turning_points(p, tol_rad=np.float32(1e-3)) == 0
+
+
+# -- the second outside sweep: wrong types that ended in AttributeError deep inside ---------------------
+
+@pytest.mark.parametrize("call, arg", [
+    (lambda sc: acoplan.world_for(None), "scenario"),
+    (lambda sc: acoplan.world_for(sc).problem(scenario="simple"), "scenario"),
+    (lambda sc: sc.replace(vehicle={"v_max_mps": 3.0}), "vehicle"),
+    (lambda sc: sc.replace(world=(1.0, 2.0)), "world"),
+    (lambda sc: sc.replace(peaks=[{"x_m": 1.0}]), "peaks"),
+    (lambda sc: sc.replace(geo="x"), "geo"),
+    (lambda sc: sc.replace(no_such_field=1), "no_such_field"),
+])
+def test_wrong_types_are_type_errors_naming_the_argument(sc, call, arg):
+    with pytest.raises(TypeError) as e:
+        call(sc)
+    names(e, arg)
+
+
+def test_refine_of_something_that_is_no_scenario_is_a_type_error():
+    import trajopt
+
+    for bad in ("saddle", None):
+        with pytest.raises(TypeError) as e:
+            trajopt.refine(bad, np.zeros((3, 3)))
+        names(e, "scenario")
+
+
+def test_replace_keeps_working_with_its_own_types(sc):
+    assert len(sc.replace(peaks=list(sc.peaks)[:1]).peaks) == 1
+    assert sc.replace(vehicle=sc.vehicle, world=sc.world).world == sc.world
+
+
+def test_a_tube_radius_past_the_grid_is_the_whole_plane(sc):
+    import dataclasses
+
+    from acoplan.aco import ACOConfig
+
+    world = acoplan.world_for(sc)
+    base = dataclasses.replace(ACOConfig(), n_ants=3, n_iterations=3)
+    huge = world.plan("aco-proposed", config=dataclasses.replace(base, tube_radius=10**9), seed=1)
+    whole = world.plan("aco-proposed", config=dataclasses.replace(base, tube_radius=max(world.shape)), seed=1)
+    assert huge.success and np.array_equal(huge.path, whole.path)
+
+
+def test_trajopt_submodules_are_attributes_after_a_plain_import():
+    import subprocess
+    import sys
+
+    code = "import trajopt; print(trajopt.gcs.reference.__name__, trajopt.kto.__name__)"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert p.returncode == 0 and p.stdout.split() == ["reference", "trajopt.kto"], p.stderr[-1500:]

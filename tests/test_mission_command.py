@@ -117,6 +117,9 @@ def test_bad_input_is_one_line_and_status_2(small_files, tmp_path, capsys, args,
 def test_bad_option_values_exit_2_without_a_traceback(small_files, tmp_path):
     r = _cli(small_files / "small_geo.toml", "--out", tmp_path / "o", "--tolerance-m", "-1")
     assert r.returncode == 2 and "tolerance-m" in r.stderr and "Traceback" not in r.stderr
+    for seed in ("-5", "1.5"):  # (a negative seed reached the planner and ended in a traceback, status 1)
+        r = _cli(small_files / "small_geo.toml", "--out", tmp_path / "o", "--seed", seed)
+        assert r.returncode == 2 and "--seed" in r.stderr and "Traceback" not in r.stderr, r.stderr
     r = _cli("no-such-world", "--out", tmp_path / "o")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip().startswith("error:") and len(r.stderr.strip().splitlines()) == 1

@@ -50,3 +50,16 @@ __all__ = [
     "scene_html",
     "write_scene_html",
 ]
+
+
+def __getattr__(name: str):
+    """The submodules as attributes on first use: ``trajopt.gcs.reference(...)`` after a plain
+    ``import trajopt`` (the package does not import them all at its own import)."""
+    import importlib
+
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'trajopt' has no attribute {name!r}")
+
+
+_SUBMODULES = ("bench", "check", "distance", "gcs", "kto", "limits", "mission", "result", "scp", "spline", "timing", "view")

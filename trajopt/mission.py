@@ -63,13 +63,23 @@ def _positive(text: str) -> float:
     return v
 
 
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return v
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m trajopt.mission",
                                 description="Plan, refine and export a UAV mission over a scenario's terrain.")
     p.add_argument("scenario", help="a scenario file (.toml) or a bundled scenario's name (e.g. jacksboro)")
     p.add_argument("--out", required=True, type=Path, help="output folder (created if missing)")
     p.add_argument("--planner", default="astar", help="planner name (default astar; see acoplan.planners())")
-    p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="planner seed (default 0; an integer >= 0)")
     p.add_argument("--tolerance-m", type=_positive, default=10.0,
                    help="largest distance of the waypoint legs from the trajectory (default 10 m)")
     p.add_argument("--no-view", action="store_true", help="skip scene.html and the profile PNGs")

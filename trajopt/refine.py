@@ -98,9 +98,14 @@ def refine(scenario, seed_path, limits: Limits | None = None, options: RefineOpt
         the samples and on the flown curve through them, never by the
         optimiser. Failures (including solver failures, bad seeds, bad
         limits / options objects and bad boundary velocities) are statuses
-        with messages, not exceptions.
+        with messages, not exceptions; a ``scenario`` that is no Scenario is a TypeError.
     """
     t0 = time.perf_counter()
+    from acoplan import Scenario
+
+    if not isinstance(scenario, Scenario):  # (nothing to report a status against)
+        raise TypeError(f"scenario must be an acoplan.Scenario (Scenario.load(name or path)), got "
+                        f"{type(scenario).__name__}")
     backend = getattr(options, "backend", "scp") if isinstance(options, RefineOptions) else "scp"
     if limits is not None and not isinstance(limits, Limits):
         return _empty(scenario, TrajectoryStatus.INVALID_LIMITS,
