@@ -257,11 +257,35 @@ def _apply_planner_options(planner, options: dict) -> dict:
         if name is None or name in ("setProblemDefinition", "setName"):
             raise ValueError(f"{planner.getName()}: unknown planner option {key!r}; available: "
                              f"{', '.join(sorted(s[3:] for s in setters.values() if s not in ('setProblemDefinition', 'setName')))}")
-        power = _LENGTH_OPTIONS.get(name[3:].lower(), 0)
+        opt = name[3:].lower()
+        power = _LENGTH_OPTIONS.get(opt, 0)
+        getter = getattr(planner, "get" + name[3:], None)
+        try:
+            current = getter() if callable(getter) else None
+        except Exception:  # (a getter that needs arguments, or none)
+            current = None
+        where = f"{planner.getName()}: option {key!r}={val!r}"
+        numeric = isinstance(current, (int, float)) and not isinstance(current, bool)
+        if numeric and isinstance(val, (bool, np.bool_)):
+            raise ValueError(f"{where}: a number is wanted, not a boolean")
+        if isinstance(val, (int, float, np.integer, np.floating)) and not isinstance(val, (bool, np.bool_)):
+            if not math.isfinite(float(val)):
+                raise ValueError(f"{where}: must be finite")
+            if power and not float(val) > 0.0:
+                raise ValueError(f"{where}: must be a positive length in metres")
+            if "bias" in opt and not 0.0 <= float(val) <= 1.0:
+                raise ValueError(f"{where}: must be a probability in [0, 1]")
         try:
             getattr(planner, name)(val / _UNIT_M**power if power else val)
         except TypeError as exc:
-            raise ValueError(f"{planner.getName()}: option {key!r}={val!r} rejected: {exc}") from None
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            want = f" ({type(current).__name__} wanted)" if current is not None else ""
+            raise ValueError(f"{where} rejected{want}: {first}") from None
+        if numeric and callable(getter):
+            # OMPL's setters keep what they are given or clamp it silently: read it back
+            got = float(getter()) * (_UNIT_M**power if power else 1.0)
+            if not math.isclose(got, float(val), rel_tol=1e-9, abs_tol=1e-12):
+                raise ValueError(f"{where} not taken: the planner kept {got!r}")
         applied[name[3:]] = val
     return applied
 
@@ -279,6 +303,12 @@ def _check_options(time_s, max_iterations, simplify_s):
         raise ValueError(f"simplify_s must be a positive number of seconds, got {simplify_s!r}")
 
 
+def _check_flags(**flags):
+    for name, v in flags.items():
+        if not isinstance(v, (bool, np.bool_)):
+            raise TypeError(f"{name} must be True or False, got {v!r}")
+
+
 def plan_ompl(problem, ompl_name: str, seed=None, *, registry_name: str | None = None, time_s: float | None = 1.0,
               max_iterations: int | None = None, simplify: bool = True, simplify_s: float = 1.0,
               planner_options: dict | None = None, fast_checks: bool = True, verbose: bool = False) -> PlanResult:
@@ -293,6 +323,10 @@ def plan_ompl(problem, ompl_name: str, seed=None, *, registry_name: str | None =
     ob, og, ou = _import_ompl()
     cls_name = resolve_planner_name(ompl_name)
     _check_options(time_s, max_iterations, simplify_s)
+    _check_flags(simplify=simplify, fast_checks=fast_checks, verbose=verbose)
+    if planner_options is not None and not isinstance(planner_options, dict):
+        raise TypeError(f"planner_options must be a dict of OMPL planner settings, got "
+                        f"{type(planner_options).__name__}")
     if cls_name in _THREADED and (max_iterations is not None or time_s is None):
         raise ValueError(f"{cls_name} grows its roadmap in a second thread: it takes a time budget only "
                          f"(time_s, not max_iterations)")

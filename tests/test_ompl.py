@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 import textwrap
@@ -230,3 +231,18 @@ def test_no_leak_warnings_or_ompl_log_in_users_output(tmp_path):
     assert out.stdout.split() == ["ompl-rrtstar", "success", "ompl-bitstar", "success", "ompl-aorrtc", "success",
                                   "ompl-prmstar", "success", "ompl-fmt", "success", "ValueError", "infeasible"]
     assert out.stderr == "", out.stderr
+
+
+def test_option_values_ompl_would_ignore_or_misread_are_refused(blocked):
+    """(an outside sweep: a range <= 0 or NaN, a GoalBias outside [0, 1] or boolean, and truthy strings
+    for the flags were accepted and silently had no effect or another one)"""
+    for opts, says in (({"range": -5.0}, "positive length"), ({"range": 0.0}, "positive length"),
+                       ({"range": float("nan")}, "finite"), ({"GoalBias": 2.0}, "[0, 1]"),
+                       ({"GoalBias": True}, "not a boolean")):
+        with pytest.raises(ValueError, match=re.escape(says)):
+            acoplan.plan(blocked, "ompl-rrtstar", seed=0, time_s=0.2, planner_options=opts)
+    for kw in ({"fast_checks": "no"}, {"simplify": 0}, {"verbose": "x"}, {"planner_options": [1]}):
+        with pytest.raises(TypeError, match=next(iter(kw))):
+            acoplan.plan(blocked, "ompl-rrtconnect", seed=0, time_s=0.2, **kw)
+    ok = acoplan.plan(blocked, "ompl-rrtstar", seed=0, time_s=0.2, planner_options={"range": 300.0, "GoalBias": 0.2})
+    assert ok.info["planner_options"] == {"Range": 300.0, "GoalBias": 0.2}
