@@ -419,8 +419,7 @@ def to_geojson(scenario, source=None, waypoints=None) -> dict:
                      length_m=float(tr.arclength_m[-1]))
         if tr.is_trajectory:
             props["duration_s"] = float(tr.times_s[-1])
-        feats.append({"type": "Feature", "geometry": {"type": "LineString",
-                                                      "coordinates": _lonlatalt(frame, tr.positions_m)},
+        feats.append({"type": "Feature", "geometry": _line_geometry(_lonlatalt(frame, tr.positions_m)),
                       "properties": props})
     if waypoints is not None:
         wp = _mission(scenario, waypoints, "GeoJSON waypoints")
@@ -431,10 +430,43 @@ def to_geojson(scenario, source=None, waypoints=None) -> dict:
     pts = []
     for f in feats:
         g = f["geometry"]
-        pts.extend([g["coordinates"]] if g["type"] == "Point" else g["coordinates"])
+        if g["type"] == "Point":
+            pts.append(g["coordinates"])
+        elif g["type"] == "LineString":
+            pts.extend(g["coordinates"])
+        else:
+            pts.extend(c for part in g["coordinates"] for c in part)
     allc = np.array(pts, dtype=float)
-    bbox = [float(v) for v in (*allc.min(axis=0), *allc.max(axis=0))]
+    # longitudes continued from the first point (a world across the antimeridian spans a few km, not
+    # 360 degrees), then wrapped back: there the box's west edge is east of its east edge (RFC 7946 5.2)
+    lon = allc[0, 0] + (allc[:, 0] - allc[0, 0] + 180.0) % 360.0 - 180.0
+    west, east = (float((v + 180.0) % 360.0 - 180.0) for v in (lon.min(), lon.max()))
+    if east == -180.0 and lon.max() > lon.min():
+        east = 180.0  # (ending on the antimeridian from the west)
+    bbox = [west, float(allc[:, 1].min()), float(allc[:, 2].min()), east, float(allc[:, 1].max()),
+            float(allc[:, 2].max())]
     return {"type": "FeatureCollection", "bbox": bbox, "features": feats}
+
+
+def _line_geometry(coords: list) -> dict:
+    """A LineString, or, when the track crosses the antimeridian, a MultiLineString cut there
+    (RFC 7946 3.1.9): each crossing gets a point on 180 and -180 degrees, latitude and altitude
+    interpolated (legs are metres long, so linearly)."""
+    parts = [[coords[0]]]
+    for p, q in zip(coords, coords[1:]):
+        d = q[0] - p[0]
+        if abs(d) > 180.0:
+            edge = 180.0 if d < 0 else -180.0  # (going east past 180: q's longitude came out negative)
+            q_cont = q[0] + (360.0 if d < 0 else -360.0)
+            t = (edge - p[0]) / (q_cont - p[0])
+            lat = round(p[1] + t * (q[1] - p[1]), _DEG_DECIMALS)
+            alt = round(p[2] + t * (q[2] - p[2]), _M_DECIMALS)
+            parts[-1].append([edge, lat, alt])
+            parts.append([[-edge, lat, alt]])
+        parts[-1].append(q)
+    if len(parts) == 1:
+        return {"type": "LineString", "coordinates": parts[0]}
+    return {"type": "MultiLineString", "coordinates": parts}
 
 
 def write_geojson(path, scenario, source=None, waypoints=None) -> Path:

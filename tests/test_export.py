@@ -402,3 +402,30 @@ def test_acoplan_exports_without_trajopt():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def test_geojson_across_the_antimeridian_is_cut_and_boxed_as_rfc_7946_says():
+    """A world placed across 180 degrees: the track is a MultiLineString cut there (each part ending
+    on the antimeridian), and the bbox's west edge lies east of its east edge (RFC 7946 3.1.9, 5.2),
+    instead of a LineString jumping 360 degrees and a box around the whole globe."""
+    d = _two_peaks(geo=False).to_dict()
+    d["geo"] = {"origin_lat_deg": -45.0, "origin_lon_deg": 179.995}
+    sc = Scenario.from_dict(d, source="antimeridian.toml")
+    fr = frame_of(sc)
+    xs = np.linspace(0.0, 2000.0, 41)
+    path = np.column_stack([xs, np.full_like(xs, 500.0), np.full_like(xs, 900.0)])
+    lon = fr.to_lonlat_alt(path)[:, 0]
+    assert lon.min() < -179.99 and lon.max() > 179.99  # the track does cross
+    doc = export.to_geojson(sc, path)
+    g = doc["features"][0]["geometry"]
+    assert g["type"] == "MultiLineString" and len(g["coordinates"]) == 2
+    a, b = g["coordinates"]
+    assert a[-1][0] == 180.0 and b[0][0] == -180.0 and a[-1][1:] == b[0][1:]
+    assert all(c[0] > 0 for c in a) and all(c[0] < 0 for c in b)
+    assert sum(len(p) for p in g["coordinates"]) == len(path) + 2
+    west, south, _, east, north, _ = doc["bbox"]
+    assert west > 179.99 and -180.0 < east < -179.97 and west > east and south < north
+    # a track that does not cross stays one LineString with an ordinary box
+    plain = export.to_geojson(sc, path[:5])
+    assert plain["features"][0]["geometry"]["type"] == "LineString"
+    assert plain["bbox"][0] <= plain["bbox"][3]
