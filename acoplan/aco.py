@@ -169,6 +169,7 @@ import numpy as np
 from numba import njit
 
 from .aco_tube import _tube_dp, check_layout
+from .grid import no_link_message
 from .planning import PlanResult, _no_path, register_planner
 
 __all__ = [
@@ -1196,10 +1197,10 @@ def _plan_aco(planner: str, scenario, seed=None, graphs=None, config: ACOConfig 
                           iterations=None, time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed,
                           info={**base_info, "iterations_run": 0, "ant_steps": 0, "ant_steps_per_s": 0.0})
     if len(g.start_nodes) == 0:
-        return _no_path(planner, "no free grid node can be reached from the start by a free segment",
+        return _no_path(planner, no_link_message(g, "start"),
                         graph_time_s=graph_time, seed=seed, info=base_info)
     if len(g.goal_nodes) == 0:
-        return _no_path(planner, "no free grid node reaches the goal by a free segment",
+        return _no_path(planner, no_link_message(g, "goal"),
                         graph_time_s=graph_time, seed=seed, info=base_info)
     r = run_aco(g, cfg, seed)
     dt = time.perf_counter() - t0

@@ -44,7 +44,7 @@ import time
 import numpy as np
 from numba import njit
 
-from .grid import SearchGraph
+from .grid import SearchGraph, no_link_message
 from .planning import PlanResult, PlanStatus, _no_path, register_planner
 
 __all__ = ["astar_nodes"]
@@ -318,10 +318,10 @@ def _astar_on(name: str, graph: SearchGraph, graph_time: float, seed) -> PlanRes
                           "the straight segment start->goal is free", name, time_s=time.perf_counter() - t,
                           graph_time_s=graph_time, seed=seed, info={"expanded": 0})
     if len(graph.start_nodes) == 0:
-        return _no_path(name, "no free grid node can be reached from the start by a free segment",
+        return _no_path(name, no_link_message(graph, "start"),
                         graph_time_s=graph_time, seed=seed)
     if len(graph.goal_nodes) == 0:
-        return _no_path(name, "no free grid node reaches the goal by a free segment",
+        return _no_path(name, no_link_message(graph, "goal"),
                         graph_time_s=graph_time, seed=seed)
     nodes, cost, expanded = astar_nodes(graph)
     dt = time.perf_counter() - t

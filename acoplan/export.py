@@ -143,8 +143,9 @@ def _chord_directions(p: np.ndarray) -> np.ndarray:
 
 
 def _heading_deg(direction: np.ndarray) -> np.ndarray:
-    # clockwise from +y (north): atan2(east, north)
-    return np.mod(np.degrees(np.arctan2(direction[:, 0], direction[:, 1])), 360.0)
+    # clockwise from +y (north): atan2(east, north); a hair west of north (-1e-13 deg) is north, not 360
+    h = np.mod(np.degrees(np.arctan2(direction[:, 0], direction[:, 1])), 360.0)
+    return np.where(h > 360.0 - 1e-9, 0.0, h)
 
 
 def track_of(source) -> Track:

@@ -40,7 +40,7 @@ import numpy as np
 from .collision import ClearanceModel, scenario_model
 
 __all__ = ["Grid", "GraphCore", "SearchGraph", "build_grid", "build_grid_nodes", "grid26_graph", "layered_graph",
-           "grid26_core", "layered_core", "layering", "attach", "grid_shape"]
+           "grid26_core", "layered_core", "layering", "attach", "grid_shape", "no_link_message"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -475,6 +475,23 @@ def attach(core: GraphCore, start, goal) -> SearchGraph:
     direct = bool(grid.model.segments_free(start, goal)[0])
     return SearchGraph(core.kind, grid, core.directions, core.offsets, core.dir_len_m, core.edge_ok, start, goal,
                        s_nodes, s_cost, g_nodes, g_cost, direct, **extra)
+
+
+def no_link_message(graph: SearchGraph, end: str) -> str:
+    """Why no grid node is joined to the start or the goal (``end``), with a hint when the point
+    itself keeps the clearance by less than the bisection's resolution (a segment leaving it can
+    then be certified only where the clearance grows along it: straight up, mostly)."""
+    point = graph.start if end == "start" else graph.goal
+    msg = ("no free grid node can be reached from the start by a free segment" if end == "start" else
+           "no free grid node reaches the goal by a free segment")
+    model = graph.grid.model
+    c = model.clearance_m
+    d = float(model.values(point[None], need=c + 2.0 * model.resolution_m)[0])
+    if d < c + 2.0 * model.resolution_m:
+        msg += (f" (the {end} is {d:.3f} m from the terrain, within {2.0 * model.resolution_m:g} m of the "
+                f"clearance of {c:g} m: a segment leaving it is certified only where the clearance grows "
+                f"along it; move the {end} a little farther from the terrain)")
+    return msg
 
 
 def grid26_graph(scenario, grid: Grid | None = None) -> SearchGraph:

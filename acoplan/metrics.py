@@ -417,14 +417,23 @@ def geometry_metrics(path, curve_samples=None) -> PathMetrics:
     )
 
 
+def seed_problem(p: np.ndarray) -> str:
+    """Why the float array ``p`` is no seed path ("" when it is one): its shape, or its non-finite points."""
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 1:
+        return f"seed path must be a finite (N, 3) array, got shape {p.shape}"
+    bad = int((~np.isfinite(p)).any(axis=1).sum())
+    return f"seed path must be a finite (N, 3) array, got {bad} non-finite point(s) of {len(p)}" if bad else ""
+
+
 def clean_seed(scenario, seed) -> np.ndarray:
     """The seed as a polyline from exactly the start to exactly the goal, without repeated points (metres).
 
     The start and goal are prepended / appended when the seed does not begin / end within 1e-9 m
     of them. Raises ValueError for a seed that is not a finite (N, 3) array or has no length."""
     p = np.asarray(seed, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 1 or not np.isfinite(p).all():
-        raise ValueError(f"seed path must be a finite (N, 3) array, got shape {p.shape}")
+    problem = seed_problem(p)
+    if problem:
+        raise ValueError(problem)
     start, goal = np.asarray(scenario.start, dtype=float), np.asarray(scenario.goal, dtype=float)
     if np.linalg.norm(p[0] - start) > 1e-9:
         p = np.vstack([start, p])

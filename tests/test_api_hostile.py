@@ -283,3 +283,13 @@ def test_trajopt_submodules_are_attributes_after_a_plain_import():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                        cwd=Path(__file__).resolve().parents[1])
     assert p.returncode == 0 and p.stdout.split() == ["reference", "trajopt.kto"], p.stderr[-1500:]
+
+
+def test_a_goal_at_the_clearance_off_the_grid_says_why_it_cannot_be_joined():
+    d = {"name": "flat", "world": {"size_m": [500.0, 500.0, 200.0], "cell_m": 20.0}, "terrain": {"base_m": 0.0},
+         "mission": {"start_m": [100.0, 100.0, 20.0], "goal_m": [300.0, 150.0, 20.0], "clearance_m": 20.0}}
+    sc = acoplan.Scenario.from_dict(d, source="flat.toml")
+    r = acoplan.plan(sc, "astar")
+    assert not r.success and "within 1 m of the clearance" in r.message and "goal" in r.message
+    ok = acoplan.plan(sc.replace(goal_m=(300.0, 150.0, 25.0)), "astar")
+    assert ok.success, ok.message

@@ -102,6 +102,7 @@ def refine(scenario, seed_path, limits: Limits | None = None, options: RefineOpt
     """
     t0 = time.perf_counter()
     from acoplan import Scenario
+    from acoplan.metrics import seed_problem
 
     if not isinstance(scenario, Scenario):  # (nothing to report a status against)
         raise TypeError(f"scenario must be an acoplan.Scenario (Scenario.load(name or path)), got "
@@ -117,8 +118,9 @@ def refine(scenario, seed_path, limits: Limits | None = None, options: RefineOpt
     opt = options or RefineOptions()
     try:
         seed = np.asarray(seed_path, dtype=float)
-        if seed.ndim != 2 or seed.shape[1] != 3 or len(seed) < 1 or not np.isfinite(seed).all():
-            raise ValueError(f"seed path must be a finite (N, 3) array, got shape {seed.shape}")
+        problem = seed_problem(seed)
+        if problem:
+            raise ValueError(problem)
     except (TypeError, ValueError) as exc:
         return _empty(scenario, TrajectoryStatus.INVALID_SEED, str(exc), opt.backend, t0)
     vs, err_s = _boundary_velocity(start_velocity_mps, "start_velocity_mps", lim.v_max_mps)
