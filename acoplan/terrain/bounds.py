@@ -365,12 +365,12 @@ def _subbox_blocks(nx: int, ny: int, sub: int, rows: int = 64):
 def raster_subbox_bounds(terrain, sub: int = 2):
     """(x edges, y edges, lo, hi): the spline cells split ``sub`` x ``sub``, with the Bernstein bounds of
     each sub-box (the natural bound grid of a raster)."""
+    from .raster import subbox_edges
+
     d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     cx, cy = np.asarray(d.cx), np.asarray(d.cy)
     sub = max(int(sub), 1)
-    frac = np.arange(sub) / sub
-    xe = np.concatenate([(cx[:-1, None] + np.diff(cx)[:, None] * frac[None, :]).ravel(), cx[-1:]])
-    ye = np.concatenate([(cy[:-1, None] + np.diff(cy)[:, None] * frac[None, :]).ravel(), cy[-1:]])
+    xe, ye = subbox_edges(cx, sub), subbox_edges(cy, sub)
     nx, ny = len(xe) - 1, len(ye) - 1
     lo = np.empty((nx, ny))
     hi = np.empty((nx, ny))
@@ -395,7 +395,7 @@ def raster_subbox_slope_tables(terrain, sub: int = 2, with_bounds: bool = False)
     sub-boxes where the spline can be negative include 0 (h is Lipschitz; its gradient is the spline's
     or 0 almost everywhere). ``with_bounds``: (xe, ye, lo, hi, tables), the sub-boxes' height bounds of
     :func:`raster_subbox_bounds` (the same numbers) computed in the same pass."""
-    from .raster import spline_cells
+    from .raster import spline_cells, subbox_edges
 
     d = terrain.spline  # (the spline's coefficients: numpy, no compiled tables)
     cx, cy = np.asarray(d.cx), np.asarray(d.cy)
@@ -437,10 +437,7 @@ def raster_subbox_slope_tables(terrain, sub: int = 2, with_bounds: bool = False)
         for k, v in enumerate((ml, mh, gxl, gxh, gyl, gyh, blo, bhi)):
             out[k][ix] = v.reshape(len(ix), ny)
     if with_bounds:
-        frac = np.arange(sub) / sub
-        xe = np.concatenate([(cx[:-1, None] + np.diff(cx)[:, None] * frac[None, :]).ravel(), cx[-1:]])
-        ye = np.concatenate([(cy[:-1, None] + np.diff(cy)[:, None] * frac[None, :]).ravel(), cy[-1:]])
-        return xe, ye, out[6], out[7], tuple(out[:6])
+        return subbox_edges(cx, sub), subbox_edges(cy, sub), out[6], out[7], tuple(out[:6])
     return tuple(out[:6])
 
 

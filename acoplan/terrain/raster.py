@@ -75,7 +75,7 @@ from numba.extending import overload
 from .base import TerrainModel, t_foot, t_height, t_height_grad
 from .jit import cached_kind
 
-__all__ = ["RasterData", "RasterTerrain", "DemSpec", "DemWorld", "DemError", "read_dem", "spline_cells", "MAX_POSTS"]
+__all__ = ["RasterData", "RasterTerrain", "DemSpec", "DemWorld", "DemError", "read_dem", "spline_cells", "subbox_edges", "MAX_POSTS"]
 
 
 _TABLES_LOCK = threading.Lock()
@@ -166,6 +166,13 @@ def spline_cells(data: RasterData, ix, iy) -> np.ndarray:
     jj = np.arange(4)
     sub = data.coef[(ix[..., None] + jj)[..., :, None], (iy[..., None] + jj)[..., None, :]]  # (..., 4, 4)
     return np.einsum("...ja,...jk,...kb->...ab", data.mx[ix], sub, data.my[iy], optimize=True)
+
+
+def subbox_edges(edges: np.ndarray, sub: int) -> np.ndarray:
+    """The edges of the spline cells split ``sub`` times each: the sub-boxes of the bound tables."""
+    edges = np.asarray(edges)
+    frac = np.arange(sub) / sub
+    return np.concatenate([(edges[:-1, None] + np.diff(edges)[:, None] * frac[None, :]).ravel(), edges[-1:]])
 
 
 def _bernstein_of(P: np.ndarray) -> np.ndarray:
@@ -1144,10 +1151,7 @@ class RasterTerrain(TerrainModel):
         hhi = np.empty((ncx, ncy))
         slope = np.empty((ncx * self._sub, ncy * self._sub))
         _cell_tables(sp.cx, sp.cy, sp.mx, sp.my, sp.coef, self._sub, self.sea_surface, hlo, hhi, slope)
-        frac = np.arange(self._sub) / self._sub
-        ex = np.concatenate([(sp.cx[:-1, None] + np.diff(sp.cx)[:, None] * frac[None, :]).ravel(), sp.cx[-1:]])
-        ey = np.concatenate([(sp.cy[:-1, None] + np.diff(sp.cy)[:, None] * frac[None, :]).ravel(), sp.cy[-1:]])
-        self._slope_tab = (slope, ex, ey)
+        self._slope_tab = (slope, subbox_edges(sp.cx, self._sub), subbox_edges(sp.cy, self._sub))
         self._data = sp._replace(hlo=hlo, hhi=hhi)
         return self._data
 
@@ -1487,12 +1491,13 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
             raise DemError(("terrain.dem", f"{path} has {ds.width} x {ds.height} posts; the bicubic spline needs "
                                            f"at least 4 along each axis"))
         user = CRS.from_user_input(spec.crs) if spec.crs is not None else None
-        if ds.crs is None or not ds.crs.to_wkt() or ds.transform.is_identity:
+        no_crs = ds.crs is None or not ds.crs.to_wkt()
+        if no_crs or ds.transform.is_identity:
             # a file cut short in its header loses its georeferencing tags first: say that it is
             # damaged (its first and last posts unreadable) rather than ask for a CRS
             for col, row in ((0, 0), (ds.width - 1, ds.height - 1)):
                 _read_posts(ds, spec.band, Window(col, row, 1, 1))
-        if ds.crs is None or not ds.crs.to_wkt():
+        if no_crs:
             if user is None:
                 raise DemError(("terrain.dem", f"{path} has no coordinate reference system: give terrain.crs "
                                                f"(e.g. \"EPSG:32616\"), the projected CRS its coordinates are in"))
