@@ -54,6 +54,7 @@ import numpy as np
 from numba import njit
 
 from .terrain import TerrainModel, t_foot, t_height
+from ._threads import kernel_threads, thread_map
 from .terrain.jit import for_data, generic_kernel
 
 __all__ = ["ClearanceModel", "PathCheck", "FclTerrain", "check_path"]
@@ -507,32 +508,8 @@ def _ceiling_kernel(data, a, b, resolution, prm, gloc, reach):
     return ok
 
 
-# Many points or segments (a grid, a graph's edges) are shared among threads running the compiled
-# kernels without the GIL: both cores at no extra compilation (numba's parallel loops would compile
-# every kernel a second time). The pieces are independent, so the answers do not depend on it.
+# Many points or segments (a grid, a graph's edges) are shared among threads (acoplan._threads).
 _SPLIT_MIN = 4096
-_POOL = None
-
-
-def kernel_threads() -> int:
-    """Threads the compiled kernels are shared out on (numba.get_num_threads(), at most 8)."""
-    import numba
-
-    return min(int(numba.get_num_threads()), 8)
-
-
-def thread_map(fn, items) -> list:
-    """[fn(x) for x in items], on the kernels' thread pool (fn runs compiled code without the GIL)."""
-    global _POOL
-    threads = kernel_threads()
-    items = list(items)
-    if threads <= 1 or len(items) <= 1:
-        return [fn(x) for x in items]
-    if _POOL is None or _POOL._max_workers < threads:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="acoplan-kernel")
-    return list(_POOL.map(fn, items))
 
 
 def _split(n: int, run):

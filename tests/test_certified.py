@@ -187,6 +187,57 @@ def test_peak_slope_bounds_hold_near_needles_and_far_from_them(peaks, radius, da
             assert fd.max() <= t3[i, j] * (1 + 1e-3) + 1e-9 * (1 + t3[i, j]), (xs[i], ys[j], radius)
 
 
+def test_peak_slope_raster_in_row_blocks_is_thread_independent_and_restores_blas():
+    """A slope raster taller than a block is computed in fixed blocks of rows shared out on threads, with
+    BLAS on one thread meanwhile: the same bits with one thread or two, each block what that block gives
+    alone, the bound above |grad h| on the discs, and BLAS's own thread setting back afterwards (also when
+    two threads hold the limit at once)."""
+    import threading
+
+    import numba
+    from threadpoolctl import threadpool_info
+
+    from acoplan._threads import blas_single_thread, thread_map
+    from acoplan.terrain import peaks as P
+
+    t = _terrain([(400.0, 300.0, 900.0, 350.0, 500.0), (1200.0, 900.0, -300.0, 250.0, 200.0),
+                  (700.0, 700.0, 40.0, 6.0, 6.0)])
+    xs = np.linspace(-300.0, 1700.0, 3 * P._SLOPE_ROWS + 17)
+    ys = np.linspace(-300.0, 1500.0, 90)
+    before = [(i["internal_api"], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = t.slope_upper_grid(xs, ys, 7.0)
+    finally:
+        numba.set_num_threads(threads)
+    both = t.slope_upper_grid(xs, ys, 7.0)
+    assert np.array_equal(one, both)
+    blk = slice(P._SLOPE_ROWS, 2 * P._SLOPE_ROWS)
+    assert np.array_equal(both[blk], t.slope_upper_grid(xs[blk], ys, 7.0))
+    rng = np.random.default_rng(3)
+    for i in rng.integers(0, len(xs), 12):
+        for j in rng.integers(0, len(ys), 6):
+            ang = rng.uniform(0, 2 * np.pi, 40)
+            rad = 7.0 * np.sqrt(rng.uniform(0, 1, 40))
+            gx, gy = t.gradient(xs[i] + rad * np.cos(ang), ys[j] + rad * np.sin(ang))
+            assert np.hypot(gx, gy).max() <= both[i, j] * (1 + 1e-9) + 1e-12
+    # from inside the pool (runs there, does not wait for itself) and from two threads at once
+    nested = thread_map(lambda _: t.slope_upper_grid(xs, ys[:20], 3.0), range(4))
+    assert all(np.array_equal(nested[0], n) for n in nested[1:])
+    workers = [threading.Thread(target=t.slope_upper_grid, args=(xs, ys[:20], 3.0)) for _ in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    with blas_single_thread():
+        with blas_single_thread():
+            inside = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    assert all(n == 1 for n in inside)
+    after = [(i["internal_api"], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
+    assert after == before
+
+
 def test_a_needle_far_away_leaves_the_ceiling_certifiable():
     """A 3 m pit or mast 1.4 km from the route raised the slope bound everywhere (its third
     derivatives counted at every node), so no segment could be certified under a ceiling and

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from .._threads import blas_single_thread, thread_map
 from .base import TerrainModel, t_foot, t_height, t_height_grad
 from .jit import cached_kind
 
@@ -93,6 +94,8 @@ _HERMITE_MAX = (1.0, math.sqrt(2.0) * math.exp(-0.5) * (1.0 + 1e-12), 2.0, 3.903
 _PRUNE2 = 30.0
 # A narrow peak adds less than this (m) beyond its patch.
 _PATCH_EPS_M = 1e-6
+# Rows of the slope raster computed together (slope_upper_grid)
+_SLOPE_ROWS = 128
 
 
 @njit(cache=True)
@@ -403,6 +406,19 @@ class PeakTerrain(TerrainModel):
         if len(self.peaks) == 0:
             return np.zeros((len(xs), len(ys)))
         rad = float(radius_m)
+        if len(xs) > _SLOPE_ROWS:
+            # blocks of rows, each node's bound independent of the others: the threads share them out, BLAS
+            # on one thread (acoplan._threads.blas_single_thread); fixed blocks, so the bits do not depend on
+            # the number of threads; a block's arrays stay in cache
+            out = np.empty((len(xs), len(ys)))
+            starts = range(0, len(xs), _SLOPE_ROWS)
+
+            def rows(i0):
+                out[i0:i0 + _SLOPE_ROWS] = self.slope_upper_grid(xs[i0:i0 + _SLOPE_ROWS], ys, rad)
+
+            with blas_single_thread():
+                thread_map(rows, starts)
+            return out
         narrow = np.minimum(self.peaks[:, PSX], self.peaks[:, PSY]) < 20.0 * rad
         if not narrow.any():
             return self._taylor_slope_grid(self.peaks, xs, ys, rad)
@@ -426,7 +442,15 @@ class PeakTerrain(TerrainModel):
         w = p[:, 2]
         xw = ex.T * w
         x1w = ex1.T * w
-        slope = np.hypot(x1w @ ey, xw @ ey1)
+        # |grad h| as sqrt(gx^2 + gy^2) in place (np.hypot's careful scaling cost a third of this method; the
+        # components are far from overflow)
+        slope = x1w @ ey
+        np.multiply(slope, slope, out=slope)
+        gy = xw @ ey1
+        np.multiply(gy, gy, out=gy)
+        np.add(slope, gy, out=slope)
+        del gy
+        np.sqrt(slope, out=slope)
         # |Hessian| (Frobenius) in place: at most four (nx, ny) arrays alive instead of seven (the same arithmetic)
         hxx = (ex2.T * w) @ ey
         np.multiply(hxx, hxx, out=hxx)
@@ -474,11 +498,9 @@ class PeakTerrain(TerrainModel):
         x0, x1, x2, x3 = factors(np.asarray(xs, dtype=float), p[:, PX], p[:, PSX])
         y0, y1, y2, y3 = factors(np.asarray(ys, dtype=float), p[:, PY], p[:, PSY])
         root3 = math.sqrt(3.0)
-        t3 = (x3.T * w) @ y0
-        t3 += (x0.T * w) @ y3
-        t3 += (x2.T * (root3 * w)) @ y1
-        t3 += (x1.T * (root3 * w)) @ y2
-        return t3
+        # the four products as one (inner dimension 4P): one output array instead of four and three sums
+        left = np.concatenate([x3.T * w, x0.T * w, x2.T * (root3 * w), x1.T * (root3 * w)], axis=1)
+        return left @ np.concatenate([y0, y3, y1, y2], axis=0)
 
     def hessian_bound(self) -> float:
         """An upper bound of the spectral norm of the Hessian of height, anywhere.
