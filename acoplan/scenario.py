@@ -769,6 +769,18 @@ class Scenario:
             world = World(size_m=size, cell_m=tuple(cell))
             raster = dw.terrain
             geo = dw.geo
+            below = int((raster.posts_z < 0.0).sum())
+            if raster.sea_surface and below and vehicle.max_agl_m is not None:
+                import warnings
+
+                # the sea surface is the ground there: right over the sea, wrong over land below sea level
+                warnings.warn(f"{source}: terrain.sea_surface = true: {below:,} of the window's "
+                              f"{raster.posts_z.size:,} posts lie below 0 m (the lowest at "
+                              f"{float(raster.posts_z.min()):.1f} m) and are planned as sea: the surface to clear and "
+                              f"the ground the ceiling vehicle.max_agl_m is measured from is 0 m there. Over land "
+                              f"below sea level (a depression, a polder) the ceiling is then that much higher above "
+                              f"the real ground; terrain.sea_surface = false plans on it (docs/altitude.md)",
+                              UserWarning, stacklevel=2)
         for k in ("start", "goal"):
             if k in lonlat:
                 if geo is None:
@@ -964,8 +976,9 @@ class Scenario:
             if self.dem is not None:
                 where = f"{list(lonlat)} (lon, lat, alt) is at {[round(float(v), 3) for v in p]} m: " \
                     if lonlat is not None else ""
+                low = ": a DEM world's flight volume starts at sea level" if p[2] < 0 else ""
                 msg = (f"{where}outside the DEM window: {msg} (x and y from the window's south-west corner, "
-                       f"z up to world.top_m)")
+                       f"z from 0 m above mean sea level up to world.top_m{low})")
             elif lonlat is not None:
                 msg = f"{list(lonlat)} (lon, lat, alt) is at {[round(float(v), 3) for v in p]} m: {msg}"
             return [msg]

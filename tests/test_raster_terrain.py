@@ -21,6 +21,7 @@ from scipy.interpolate import RectBivariateSpline
 from scipy.optimize import minimize
 
 import acoplan
+import acoplan.metrics
 from acoplan import ClearanceModel, Scenario, ScenarioError
 from acoplan.paths import data_dir
 from acoplan.terrain import RasterTerrain
@@ -659,19 +660,19 @@ def test_utm_rasters_of_either_datum_are_read_on_their_own_posts(tmp_path):
 def test_nodata_beyond_the_posts_is_left_out_of_the_resampling_not_filled_into_it(tmp_path):
     """Two nodata columns just west of the window: the 90 m posts average the valid 30 m pixels
     under them (a ramp, so the value is known), not an interpolated fill of the nodata ones."""
-    z = 300.0 + 100.0 * np.arange(120)[None, :] + 0.0 * np.arange(110)[:, None]
+    z = 300.0 + 60.0 * np.arange(120)[None, :] + 0.0 * np.arange(110)[:, None]
     z[:, :2] = -9999.0
     e0, n0 = 400000.0, 5500000.0
     path = _write_tif(tmp_path / "edge.tif", z, from_origin(e0, n0, 30.0, 30.0), "EPSG:32633", nodata=-9999.0)
     d = _dem_dict(path, bounds=[e0 + 90.0, n0 - 3000.0, e0 + 3400.0, n0 - 100.0], resample_m=90.0)
-    d["world"] = {"cell_m": [90.0, 90.0, 100.0], "top_m": 15000.0}
-    d["mission"] = {"start_m": [100.0, 100.0, 14000.0], "goal_m": [3000.0, 2700.0, 14000.0], "clearance_m": 40.0}
+    d["world"] = {"cell_m": [90.0, 90.0, 100.0], "top_m": 9000.0}
+    d["mission"] = {"start_m": [100.0, 100.0, 8500.0], "goal_m": [3000.0, 2700.0, 8500.0], "clearance_m": 40.0}
     t = Scenario.from_dict(d, source="ok.toml").terrain
     assert t.info["filled_posts"] == 0 and t.info["resampling"].startswith("average")
     # the west posts' 90 m footprint [e0 + 45, e0 + 135] holds half of pixel 1 (nodata) and pixels 2, 3:
-    # the valid ones' mean (500 + 600 weighted 1 : 1, half of pixel 1 left out) -> 580 as GDAL weights them
-    assert t.posts_z[0, :3] == pytest.approx([580.0] * 3)
-    assert t.posts_z[1, :3] == pytest.approx([850.0] * 3)
+    # the valid ones' mean (420 + 480 weighted 1 : 1, half of pixel 1 left out) -> 468 as GDAL weights them
+    assert t.posts_z[0, :3] == pytest.approx([468.0] * 3)
+    assert t.posts_z[1, :3] == pytest.approx([630.0] * 3)
 
 
 def test_a_rotated_or_sheared_raster_without_a_window_gets_the_rectangle_inside_its_posts(tmp_path):
@@ -754,3 +755,125 @@ def test_the_validation_heights_are_the_kernels_surface():
         x[:9] = np.asarray(t.posts_x)[:9]  # on post and cell edges too
         assert np.abs(t.height_light(x, y) - t.height(x, y)).max() < 1e-9
         assert t.height_light(x[:6].reshape(2, 3), y[:6].reshape(2, 3)).shape == (2, 3)
+
+
+def _write_scaled(path, raw, transform, crs, dtype, scale=None, offset=None, unit=None, nodata=None):
+    profile = dict(driver="GTiff", width=raw.shape[1], height=raw.shape[0], count=1, dtype=dtype,
+                   transform=transform, crs=crs)
+    if nodata is not None:
+        profile["nodata"] = nodata
+    with rasterio.Env(GDAL_PAM_ENABLED="NO"):
+        with rasterio.open(path, "w", **profile) as dst:
+            dst.write(raw.astype(dtype), 1)
+            if scale is not None:
+                dst.scales = (scale,)
+            if offset is not None:
+                dst.offsets = (offset,)
+            if unit is not None:
+                dst.units = (unit,)
+    return path
+
+
+@pytest.mark.parametrize("how", ["offset", "decimetres", "feet", "us-feet", "resampled"])
+def test_band_scale_offset_and_unit_give_the_elevations(tmp_path, how):
+    """GDAL's elevation = raw x scale + offset, in the band's unit: a DEM stored as h - 1000 m with
+    offset 1000 was planned 1000 m too low, and a straight path through the hill reported
+    collision-free (an outside sweep). Every encoding gives the same surface, and A* clears it."""
+    h = _hills()
+    tf = from_origin(740000.0, 4050000.0, 30.0, 30.0)
+    crs = "EPSG:32616"
+    if how == "offset":
+        path = _write_scaled(tmp_path / "o.tif", h - 1000.0, tf, crs, "float32", offset=1000.0)
+    elif how == "decimetres":
+        path = _write_scaled(tmp_path / "d.tif", np.round((h - 300.0) * 10.0), tf, crs, "int16", scale=0.1,
+                             offset=300.0)
+    elif how == "feet":
+        path = _write_scaled(tmp_path / "f.tif", h / 0.3048, tf, crs, "float32", unit="ft")
+    elif how == "us-feet":
+        path = _write_scaled(tmp_path / "u.tif", h * 3937.0 / 1200.0, tf, crs, "float32", unit="US survey foot")
+    else:  # Web Mercator: reprojected, and the offset applied before the warper sees the pixels
+        from pyproj import Transformer
+
+        x0, y0 = Transformer.from_crs("EPSG:4326", "EPSG:3857", always_xy=True).transform(-84.3, 36.55)
+        tf = from_origin(x0, y0, 40.0, 40.0)
+        path = _write_scaled(tmp_path / "m.tif", h - 1000.0, tf, "EPSG:3857", "float32", offset=1000.0)
+    sc = Scenario.from_dict(_dem_dict(path), source=str(tmp_path / "s.toml"))
+    z = sc.terrain.posts_z
+    if how == "resampled":
+        assert z.min() > h.min() - 5.0 and z.max() == pytest.approx(h.max(), abs=5.0)
+        assert "raw x 1 + 1000" in sc.terrain.info["elevations"]
+    else:
+        ref = h.T[:, ::-1]  # rows -> y northwards
+        assert np.allclose(z, ref, atol=0.051), float(np.abs(z - ref).max())
+        assert sc.terrain.info["elevations"]
+    r = acoplan.plan(sc, "astar")
+    assert r.success, r.message
+    _independent_path_check(sc, r.path, spacing=5.0)
+
+
+def test_unknown_units_implausible_elevations_and_bad_georeferencing_are_refused(tmp_path):
+    h = _hills()
+    tf = from_origin(740000.0, 4050000.0, 30.0, 30.0)
+    msg = refused(_dem_dict(_write_scaled(tmp_path / "c.tif", h, tf, "EPSG:32616", "float32", unit="furlong")))
+    assert "terrain.band" in msg and "'furlong'" in msg
+    # an untagged SRTM void, and one float32 post at 3.4e38: named with where they are
+    raw = h.copy()
+    raw[10, 20] = -32768.0
+    msg = refused(_dem_dict(_write_scaled(tmp_path / "v.tif", raw, tf, "EPSG:32616", "int16")))
+    assert "1 post" in msg and "-32768 m at (" in msg and "untagged nodata" in msg
+    raw = h.copy()
+    raw[3, 4] = 3.4e38
+    assert "3.4e+38 m at (" in refused(_dem_dict(_write_scaled(tmp_path / "b.tif", raw, tf, "EPSG:32616",
+                                                                 "float32")))
+    # the same void tagged as nodata is nodata (refused as such, or filled)
+    tagged = _write_scaled(tmp_path / "t.tif", np.where(np.arange(h.size).reshape(h.shape) == 220, -32768, h), tf,
+                           "EPSG:32616", "int16", nodata=-32768)
+    assert "nodata post" in refused(_dem_dict(tagged))
+    Scenario.from_dict(_dem_dict(tagged, fill_nodata=True), source=str(tmp_path / "s.toml"))
+    # a CRS in the file but no geotransform (rasterio's identity stand-in): no coordinates, whatever the CRS
+    assert "not georeferenced" in refused(_dem_dict(_write_scaled(tmp_path / "g.tif", h, None, "EPSG:32633",
+                                                                    "float32")))
+    # a geographic tag on coordinates in metres
+    msg = refused(_dem_dict(_write_scaled(tmp_path / "w.tif", h, tf, "EPSG:4326", "float32")))
+    assert "wrong CRS tag" in msg and "terrain.dem" in msg
+
+
+def test_a_lonlat_window_on_a_conic_raster_keeps_its_size(tmp_path):
+    """A 4 km longitude/latitude box on a Lambert conformal conic raster, 9 degrees from its central
+    meridian (the raster's grid turned by ~5.7 degrees against north), planned in UTM: the rectangle is
+    inscribed once, in the frame; inscribing the raster-CRS rectangle again made a 3.2 km world."""
+    from pyproj import Geod, Transformer
+
+    crs = "+proj=lcc +lat_1=33 +lat_2=45 +lat_0=39 +lon_0=-96 +datum=WGS84 +units=m +no_defs"
+    x, y = Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(-105.0, 39.5)
+    path = _write_tif(tmp_path / "lcc.tif", np.full((240, 240), 500.0), from_origin(x - 3600, y + 3600, 30, 30), crs)
+    dl = 2000 / 111000.0
+    dL = 2000 / (111000.0 * math.cos(math.radians(39.5)))
+    box = [-105 - dL, 39.5 - dl, -105 + dL, 39.5 + dl]
+    d = _dem_dict(path, bounds_lonlat=box)
+    d["world"] = {"cell_m": [50.0, 50.0, 25.0], "top_m": 1200.0}
+    d["mission"] = {"start_m": [100.0, 100.0, 600.0], "goal_m": [3800.0, 3800.0, 600.0], "clearance_m": 30.0}
+    sc = Scenario.from_dict(d, source=str(tmp_path / "s.toml"))
+    g = Geod(ellps="WGS84")
+    width = g.inv(box[0], 39.5, box[2], 39.5)[2]
+    height = g.inv(-105.0, box[1], -105.0, box[3])[2]
+    assert 0.99 * width < sc.world.size_m[0] <= width and 0.99 * height < sc.world.size_m[1] <= height
+
+
+def test_a_ceiling_over_land_below_sea_level_warns_that_the_sea_surface_is_its_ground(tmp_path):
+    path = _write_tif(tmp_path / "dead.tif", _hills(base=-480.0) - 300.0, from_origin(740000.0, 4050000.0, 30.0, 30.0),
+                      "EPSG:32616")
+    d = _dem_dict(path)
+    d["mission"] = {"start_m": [300.0, 300.0, 60.0], "goal_m": [2500.0, 2500.0, 60.0], "clearance_m": 40.0}
+    d["vehicle"] = {"v_max_mps": 20.0, "a_max_mps2": 4.0, "min_turn_radius_m": 200.0, "max_agl_m": 120.0}
+    with pytest.warns(UserWarning, match="sea_surface = true: .* posts lie below 0 m .* ceiling"):
+        Scenario.from_dict(d, source=str(tmp_path / "s.toml"))
+    del d["vehicle"]["max_agl_m"]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Scenario.from_dict(d, source=str(tmp_path / "s.toml"))  # without a ceiling the clip is only conservative
+    d["terrain"]["sea_surface"] = False
+    d["mission"]["start_m"] = [300.0, 300.0, -400.0]
+    assert "flight volume starts at sea level" in refused(d)

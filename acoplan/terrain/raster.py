@@ -1297,6 +1297,14 @@ MAX_POSTS = 4_000_000
 MAX_SOURCE_PIXELS = 64_000_000
 #: a projected CRS is planned in directly when its scale is within this of 1 over the window
 MAX_SCALE_ERROR = 1e-3
+#: elevations outside this range (m) are no terrain on Earth (Challenger Deep -10.9 km, Everest 8.85 km): an
+#: untagged nodata value (-32768, -9999, 3.4e38) or a band in other units
+PLAUSIBLE_M = (-12_000.0, 9_000.0)
+# a band's unit of elevation (GDAL's unit type, lower case) -> metres
+_UNITS_M = {"": 1.0, "m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
+            "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048, "intl ft": 0.3048,
+            "us-ft": 1200.0 / 3937.0, "ftus": 1200.0 / 3937.0, "ft-us": 1200.0 / 3937.0, "us_ft": 1200.0 / 3937.0,
+            "us survey foot": 1200.0 / 3937.0, "us-foot": 1200.0 / 3937.0, "survey foot": 1200.0 / 3937.0}
 
 
 class DemError(Exception):
@@ -1511,6 +1519,13 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
             except Exception as exc:
                 raise DemError(("terrain.dem", f"{path}: its CRS is not one pyproj knows: {str(exc)[:200]}")) \
                     from None
+            if ds.transform.is_identity:
+                # (rasterio's stand-in for a missing geotransform: 1-unit pixels from the CRS's origin)
+                gcps = ds.gcps[0] if ds.gcps else []
+                more = (f"; it has {len(gcps)} ground control points: warp it onto a geotransform first "
+                        f"(gdalwarp)" if gcps else "")
+                raise DemError(("terrain.dem", f"{path} is not georeferenced (no geotransform): its posts have no "
+                                               f"coordinates{more}"))
         tf = ds.transform
         W, H = ds.width, ds.height
         axis_aligned = tf.b == 0.0 and tf.d == 0.0 and tf.a > 0.0 and tf.e != 0.0
@@ -1519,6 +1534,13 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         cxy = np.array([_apply(tf, *c) for c in corners_px])
         exy = np.array([_apply(tf, *c) for c in ((0, 0), (W, 0), (0, H), (W, H))])
         src_name = src.name
+        if src.is_geographic and (exy[:, 1].min() < -90.0 - 1e-6 or exy[:, 1].max() > 90.0 + 1e-6 or
+                                  exy[:, 0].max() - exy[:, 0].min() > 360.0 + 1e-6 or
+                                  exy[:, 0].min() < -540.0 or exy[:, 0].max() > 540.0):
+            raise DemError(("terrain.dem", f"{path}: its CRS ({src.name}) is geographic, but its pixels span "
+                                           f"longitudes {exy[:, 0].min():.6g} .. {exy[:, 0].max():.6g} and latitudes "
+                                           f"{exy[:, 1].min():.6g} .. {exy[:, 1].max():.6g}, beyond the globe: a "
+                                           f"wrong CRS tag? (gdal_edit.py -a_srs sets the right one)"))
         if src.is_geographic and (exy[:, 0].max() > 180.0 or exy[:, 0].min() < -180.0):
             # across the antimeridian (a mosaic written as 179.9 .. 180.1): longitudes out of every
             # transformation continue around the raster's centre instead of jumping by 360 degrees
@@ -1585,8 +1607,14 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         common = dict(file=path, band=spec.band, source_crs=src_name, frame_crs=dst.name, frame=why)
         if direct:
             return _read_direct(ds, spec, src, (wx0, wy0, wx1, wy1), cell_m, top_m, max_nodes, common)
+        # a longitude/latitude window is inscribed in the frame from its own outline (inscribing the raster-CRS
+        # rectangle inscribed in it again lost a fifth of each side on a Lambert conformal conic raster)
+        outline = None
+        if spec.bounds_lonlat is not None:
+            outline = (Transformer.from_crs(CRS.from_user_input("EPSG:4326"), dst, always_xy=True),
+                       _edges(*spec.bounds_lonlat))
         return _read_resampled(ds, spec, src, dst, (wx0, wy0, wx1, wy1), win_key, cell_m, top_m, max_nodes, common,
-                               Transformer, CRS, Window, GeoFrame)
+                               Transformer, CRS, Window, GeoFrame, outline)
 
 
 def _inside_posts(tf, W: int, H: int) -> tuple[float, float, float, float]:
@@ -1677,6 +1705,43 @@ def _valid_mask(arr: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return ok
 
 
+def _to_metres(ds, band: int, path: str):
+    """(scale, offset, description) turning the band's stored values into metres above the datum: GDAL's
+    value = raw x scale + offset, then its unit of elevation (metres, feet, US survey feet); a DemError
+    for a unit it does not know. description is "" for plain metres."""
+    scale = ds.scales[band - 1] if ds.scales else None
+    offset = ds.offsets[band - 1] if ds.offsets else None
+    scale = 1.0 if scale is None else float(scale)
+    offset = 0.0 if offset is None else float(offset)
+    unit = (ds.units[band - 1] if ds.units else None) or ""
+    factor = _UNITS_M.get(unit.strip().lower())
+    if factor is None:
+        raise DemError(("terrain.band", f"band {band} of {path} gives its elevations in {unit!r}; acoplan reads "
+                                        f"metres, feet and US survey feet (GDAL's unit type): convert the band to "
+                                        f"metres, or set its unit (gdal_edit.py -units m)"))
+    if not (math.isfinite(scale) and math.isfinite(offset)) or scale == 0.0:
+        raise DemError(("terrain.band", f"band {band} of {path} has scale {scale!r} and offset {offset!r}; "
+                                        f"elevations = raw x scale + offset needs a finite, non-zero scale"))
+    parts = []
+    if scale != 1.0 or offset != 0.0:
+        parts.append(f"raw x {scale:g} + {offset:g} (the band's scale and offset)")
+    if factor != 1.0:
+        parts.append(f"in {unit} (x {factor:.10g} m)")
+    return scale * factor, offset * factor, ", ".join(parts)
+
+
+def _implausible_problem(z: np.ndarray, bad: np.ndarray, where_lonlat, total: int) -> DemError:
+    n = int(bad.sum())
+    idx = np.argwhere(bad)
+    shown = ", ".join(f"{z[tuple(i)]:.6g} m at ({lon:.5f}, {lat:.5f})" for i, (lon, lat) in
+                      zip(idx[:3], where_lonlat(idx[:3])))
+    return DemError(("terrain.dem",
+                     f"{n:,} post{'s' if n != 1 else ''} inside the window (of {total:,}) "
+                     f"{'have elevations' if n != 1 else 'has an elevation'} outside [{PLAUSIBLE_M[0]:g}, {PLAUSIBLE_M[1]:g}] m, e.g. {shown}: no terrain on "
+                     f"Earth; an untagged nodata value? Tag it (gdal_edit.py -a_nodata VALUE) so that it counts as "
+                     f"nodata, or choose a window without it"))
+
+
 def _nodata_problem(bad: np.ndarray, where_lonlat, total: int) -> DemError:
     n = int(bad.sum())
     idx = np.argwhere(bad)
@@ -1727,14 +1792,21 @@ def _read_direct(ds, spec, src, win, cell_m, top_m, max_nodes, common) -> DemWor
     arr = _read_posts(ds, spec.band, Window(c0, r0, nx, ny))
     mask = np.ma.getmaskarray(arr)
     z = np.asarray(np.ma.getdata(arr), dtype=np.float64)
+    scale, offset, vertical = _to_metres(ds, spec.band, ds.name)
+    z = z * scale + offset
     ok = _valid_mask(z, mask)
+
+    def where(idx):
+        xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a
+        ys = tf.f + (r0 + idx[:, 0] + 0.5) * tf.e
+        return _lonlat(src, xs, ys)
+
+    odd = ok & ((z < PLAUSIBLE_M[0]) | (z > PLAUSIBLE_M[1]))
+    if odd.any():
+        raise _implausible_problem(z, odd, where, z.size)
     filled = 0
     if not ok.all():
         if not spec.fill_nodata:
-            def where(idx):
-                xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a
-                ys = tf.f + (r0 + idx[:, 0] + 0.5) * tf.e
-                return _lonlat(src, xs, ys)
             raise _nodata_problem(~ok, where, z.size)
         filled = int((~ok).sum())
         z = _fill(z, ok)
@@ -1747,7 +1819,8 @@ def _read_direct(ds, spec, src, win, cell_m, top_m, max_nodes, common) -> DemWor
     terrain = RasterTerrain(np.ascontiguousarray(z), post_x0 - wx0, post_y0 - wy0, dx, dy,
                             sea_surface=spec.sea_surface,
                             info=dict(common, posts=(nx, ny), spacing_m=(dx, dy), resampling="none (the raster's "
-                                      "own posts)", filled_posts=filled, window=win))
+                                      "own posts)", filled_posts=filled, window=win,
+                                      **({"elevations": vertical} if vertical else {})))
     geo = GeoFrame.projected(src, wx0, wy0, label=src.name)
     return DemWorld(terrain, geo, size, terrain.info)
 
@@ -1770,15 +1843,17 @@ def _lonlat(crs, xs, ys):
 
 
 def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, common, Transformer, CRS, Window,
-                    GeoFrame) -> DemWorld:
-    """Reproject (and/or resample) the window onto a grid of posts in the metric frame ``dst``."""
+                    GeoFrame, outline=None) -> DemWorld:
+    """Reproject (and/or resample) the window onto a grid of posts in the metric frame ``dst``; ``outline``
+    (a transformer to ``dst`` and densified edges), when given, is the outline the frame's rectangle is
+    inscribed in instead of the window ``win`` of the raster's CRS."""
     from rasterio.warp import Resampling, reproject
 
     tf = ds.transform
     src_to_dst = Transformer.from_crs(src, dst, always_xy=True)
     dst_to_src = Transformer.from_crs(dst, src, always_xy=True)
     try:
-        q = _transform_edges(src_to_dst, _edges(*win))
+        q = _transform_edges(src_to_dst, _edges(*win)) if outline is None else _transform_edges(*outline)
     except Exception as exc:
         raise DemError((win_key, f"the window cannot be expressed in the frame {dst.name}: {str(exc)[:200]}")) \
             from None
@@ -1825,6 +1900,8 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
     arr = _read_posts(ds, spec.band, sw)
     mask = np.ma.getmaskarray(arr)
     z = np.asarray(np.ma.getdata(arr), dtype=np.float64)
+    scale, offset, vertical = _to_metres(ds, spec.band, ds.name)
+    z = z * scale + offset
     ok = _valid_mask(z, mask)
     # nodata that the posts see: source pixels within the posts' footprint (and the kernel around it)
     foot = np.zeros_like(ok)
@@ -1833,13 +1910,19 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
     fc1 = min(z.shape[1], int(math.ceil(cols.max())) + 2 - c0)
     fr1 = min(z.shape[0], int(math.ceil(rows.max())) + 2 - r0)
     foot[fr0:fr1, fc0:fc1] = True
+
+    def where(idx):
+        xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a + (r0 + idx[:, 0] + 0.5) * tf.b
+        ys = tf.f + (c0 + idx[:, 1] + 0.5) * tf.d + (r0 + idx[:, 0] + 0.5) * tf.e
+        return _lonlat(src, xs, ys)
+
+    odd = ok & ((z < PLAUSIBLE_M[0]) | (z > PLAUSIBLE_M[1]))
+    if (odd & foot).any():
+        raise _implausible_problem(z, odd & foot, where, int(foot.sum()))
+    ok &= ~odd  # (beyond the footprint, in the kernel's margin: left out like nodata)
     filled = 0
     if not ok[foot].all():
         if not spec.fill_nodata:
-            def where(idx):
-                xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a + (r0 + idx[:, 0] + 0.5) * tf.b
-                ys = tf.f + (c0 + idx[:, 1] + 0.5) * tf.d + (r0 + idx[:, 0] + 0.5) * tf.e
-                return _lonlat(src, xs, ys)
             raise _nodata_problem(~ok & foot, where, int(foot.sum()))
         filled = int((~ok & foot).sum())
     if not ok.all():
@@ -1869,6 +1952,7 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
     terrain = RasterTerrain(heights, 0.0, 0.0, res, res, sea_surface=spec.sea_surface,
                             info=dict(common, posts=(nx, ny), spacing_m=(res, res), source_spacing_m=(se, sn),
                                       resampling=f"{resampling.name} (rasterio.warp.reproject)", filled_posts=filled,
-                                      window=(X0, Y0, X0 + size[0], Y0 + size[1])))
+                                      window=(X0, Y0, X0 + size[0], Y0 + size[1]),
+                                      **({"elevations": vertical} if vertical else {})))
     geo = GeoFrame.projected(dst, X0, Y0, label=dst.name)
     return DemWorld(terrain, geo, size, terrain.info)
