@@ -431,6 +431,28 @@ def baseline_path(scenario, baseline_dir: str | Path | None = None) -> Path:
     return _baseline_dir(baseline_dir) / f"{_scenario_key(sc, path)}.json"
 
 
+def _baseline_dir_problem(bdir: Path, files) -> str:
+    """Why baselines cannot be written to ``files`` in ``bdir`` ("" if they can): it is made if missing."""
+    import os
+
+    try:
+        if bdir.exists() and not bdir.is_dir():
+            return "exists and is not a directory"
+        bdir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create the directory {exc.filename or bdir}: {exc.strerror or exc}"
+    except ValueError as exc:  # e.g. an embedded NUL byte
+        return str(exc)
+    if not os.access(bdir, os.W_OK | os.X_OK):
+        return "is not writable"
+    for f in files:
+        if f.is_dir():
+            return f"{f.name} is a directory"
+        if f.exists() and not os.access(f, os.W_OK):
+            return f"{f.name} is not writable"
+    return ""
+
+
 def _baseline_dir(d) -> Path:
     if d is not None:
         return Path(d)
@@ -1003,6 +1025,12 @@ def main(argv=None) -> int:
     if dup:
         print(f"regress: error: two scenarios share the baseline name {dup[0]!r}", file=sys.stderr)
         return 2
+    if args.update:
+        # the baselines must be writable before spending minutes on them
+        problem = _baseline_dir_problem(bdir, [bdir / f"{k}.json" for k in keys])
+        if problem:
+            print(f"regress: error: --baseline-dir {bdir}: {problem}", file=sys.stderr)
+            return 2
     if not args.update:
         # all baselines must be there and readable before spending minutes
         try:

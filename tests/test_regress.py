@@ -255,9 +255,15 @@ def test_changed_scenario_is_reported_not_a_regression(tmp_path, capsys):
     (["--bogus"], "unrecognized arguments"),
     ([SMALL, "--update", "--seeds", "a,b"], "comma-separated integers"),
     ([SMALL, "--update", "--aco-iterations", "0", "--baseline-dir", "{tmp}"], "n_iterations"),
+    # an unusable --baseline-dir for --update: refused before the runs, not a traceback after them
+    ([SMALL, "--update", "--baseline-dir", "{tmp}/afile/bl"], "cannot create the directory"),
+    ([SMALL, "--update", "--baseline-dir", "{tmp}/afile"], "exists and is not a directory"),
+    ([SMALL, "--update", "--baseline-dir", "{tmp}/dirs"], "small.json is a directory"),
 ])
 def test_exit_2_one_line(argv, needle, tmp_path, capsys):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    (tmp_path / "afile").write_text("")
+    (tmp_path / "dirs" / "small.json").mkdir(parents=True)
     rc, out, err = run_main(capsys, *argv)
     assert rc == 2, (out, err)
     assert len(err.strip().splitlines()) == 1, err

@@ -152,6 +152,27 @@ def test_spline_and_partial_seeds(sc, astar_seed):
     np.testing.assert_array_equal(tr.positions_m[-1], sc.goal)
 
 
+def test_a_seed_along_the_top_of_a_thin_world_refines_inside_the_box():
+    """A 300 m tall world whose A* path runs along the box's top face: OSQP holds the waypoints' box only to
+    its tolerance, and a waypoint 0.07 mm above the top made the final check refuse the trajectory ("0.00 m
+    outside", an outside sweep). Each step's waypoints are projected onto the box now."""
+    d = {"name": "thin", "world": {"size_m": [10000.0, 10000.0, 300.0], "cell_m": 100.0},
+         "terrain": {"base_m": 0.0, "peaks": [
+             {"x_m": 5000.0, "y_m": 5000.0, "h_m": 280.0, "sx_m": 1500.0, "sy_m": 1500.0},
+             {"x_m": 2500.0, "y_m": 7000.0, "h_m": 260.0, "sx_m": 900.0, "sy_m": 900.0},
+             {"x_m": 7500.0, "y_m": 2500.0, "h_m": 270.0, "sx_m": 900.0, "sy_m": 900.0}]},
+         "mission": {"start_m": [300.0, 300.0, 150.0], "goal_m": [9700.0, 9700.0, 150.0], "clearance_m": 50.0},
+         "vehicle": {"v_max_mps": 20.0, "a_max_mps2": 4.0, "min_turn_radius_m": 200.0}}
+    thin = Scenario.from_dict(d)
+    r = acoplan.plan(thin, "astar")
+    assert r.success and r.path[:, 2].max() == 300.0  # the seed touches the top face
+    tr = refine(thin, r.path)
+    assert tr.feasible, tr.message
+    t = np.linspace(0.0, tr.duration_s, 20001)
+    p = tr(t)
+    assert p.min() >= 0.0 and (p <= np.asarray(thin.world.size_m)).all()
+
+
 def test_impossible_turn_radius_is_a_status(sc, astar_seed):
     lim = Limits.from_scenario(sc).replace(min_turn_radius_m=1e6)
     tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))

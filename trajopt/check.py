@@ -281,7 +281,7 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, failures, wo
     if out.max(initial=-np.inf) > 1e-6:
         k = int(np.argmax(out))
         failures.append(("infeasible_world", f"world box: the flown curve leaves [0, {size.tolist()}] by "
-                                             f"{out[k]:.2f} m between {_fmt(p[k])} and {_fmt(p[k + 1])}"))
+                                             f"{out[k]:.3g} m between {_fmt(p[k])} and {_fmt(p[k + 1])}"))
     # boundary state
     for name, got, want in (("start", vel[0], vs), ("end", vel[-1], ve)):
         err = float(np.linalg.norm(got - want))
@@ -392,7 +392,7 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
         size = scenario.size
         out = np.maximum(-p, p - size).max(axis=1)
         k = int(np.argmax(out))
-        failures.append(("infeasible_world", f"world box: sample {_fmt(p[k])} is {out[k]:.2f} m outside "
+        failures.append(("infeasible_world", f"world box: sample {_fmt(p[k])} is {out[k]:.3g} m outside "
                                              f"[0, {size.tolist()}]"))
     else:
         failures += [f for f in curve_failures if f[0] == "infeasible_world"]

@@ -504,6 +504,8 @@ def scp_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=Non
              for a in range(3)]
     mu = float(opt.penalty)
     slack_cost = prog.AddLinearCost(np.full(nx - nv, mu), 0.0, z[nv:])
+    # the waypoints' box; OSQP holds its bounds only to its tolerance (a waypoint on the top face came out 0.07 mm
+    # above it, and the final check rightly refused the trajectory), so each step is projected onto it too
     world_lo = np.zeros(nv)
     world_hi = np.tile(prob.size, nf)
     box = opt.max_step_m / 1000.0
@@ -571,7 +573,7 @@ def scp_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=Non
         return (l["viol_c"].max(initial=0.0) <= 1e-4  # km: 0.1 m into the internal margin
                 and l["viol_a"].max(initial=0.0) <= 1e-4
                 and (l["viol_k"] / np.maximum(l["rho"], 1e-12)).max(initial=0.0) <= 1e-3
-                and l["out"].max(initial=0.0) <= 1e-6)
+                and l["out"].max(initial=0.0) <= 1e-9)  # km: what the final check allows
 
     xC = (C0[1:-1] / 1000.0).ravel()
     tl = time.perf_counter()
@@ -611,7 +613,7 @@ def scp_optimize(scenario, seed, limits: Limits, opt: RefineOptions, v_start=Non
             set_weight()
             continue
         dC = znew[:nv]
-        xC_new = xC + dC
+        xC_new = np.clip(xC + dC, world_lo, world_hi)
         if rays:
             xC_new = project(xC_new)
         C_new = prob.nodes(xC_new)
