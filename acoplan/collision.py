@@ -551,7 +551,9 @@ class ClearanceModel:
     reach_m : float, optional
         Largest radius of the local slope bounds. Bounds up to this value are
         cheap; larger ones fall back to the (looser) global slope. Default: the
-        clearance plus 300 m, enough to certify grid edges from their ends.
+        clearance plus 300 m, enough to certify grid edges from their ends; with
+        ``cell_m``, the clearance plus the longest edge the graphs have (the
+        layered graph's, 1 x 2 x 2 cells), between 25 and 300 m.
         Smaller radii (clearance + 25 m, + 100 m) are kept too, since the slope
         near a point is usually gentler than the steepest slope farther out.
     resolution_m : float
@@ -561,24 +563,38 @@ class ClearanceModel:
         A ceiling above ground: points with z - h(x, y) > max_agl_m are not
         free, and segments are certified under it (module docstring). None: no
         ceiling. :meth:`values` stays the clearance alone.
+    cell_m : (3,) array_like, optional
+        The grid's cells, when the model serves a grid: they set the default
+        ``reach_m`` and keep the slope raster's spacing at least a tenth of a
+        horizontal cell (a 300 m world on a 0.5 m DEM had a 2500 x 2500 raster
+        with a 1.4 km margin: 400 MB for any world, however small).
     """
 
     def __init__(self, terrain: TerrainModel, extent_m, clearance_m: float, reach_m: float | None = None,
-                 resolution_m: float = 0.5, max_agl_m: float | None = None):
+                 resolution_m: float = 0.5, max_agl_m: float | None = None, cell_m=None):
         self.terrain = terrain
         self.extent = np.asarray(extent_m, dtype=float)
         self.clearance_m = float(clearance_m)
         if max_agl_m is not None and not (float(max_agl_m) >= 0.0 and math.isfinite(float(max_agl_m))):
             raise ValueError(f"max_agl_m must be a finite non-negative number or None, got {max_agl_m!r}")
         self.max_agl_m = None if max_agl_m is None else float(max_agl_m)
-        self.reach_m = float(reach_m if reach_m is not None else clearance_m + 300.0)
+        cell = None if cell_m is None else np.asarray(cell_m, dtype=float).reshape(3)
+        if reach_m is None:
+            reach = 300.0
+            if cell is not None:
+                longest = max(math.sqrt(cell[a] ** 2 + 4.0 * cell[b] ** 2 + 4.0 * cell[3 - a - b] ** 2)
+                              for a in range(3) for b in range(3) if b != a)
+                reach = min(300.0, max(25.0, longest))
+            reach_m = clearance_m + reach
+        self.reach_m = float(reach_m)
         self.resolution_m = float(resolution_m)
         self.margin_m = 2.0 * self.reach_m
         c = self.clearance_m
         self._reaches = np.array(sorted({min(c + 25.0, self.reach_m), min(c + 100.0, self.reach_m), self.reach_m}))
         # The slope raster: spacing small against the cells and the relief, bounded in count.
         span = float(max(self.extent[0], self.extent[1])) + 2 * self.margin_m
-        self.raster_m = max(min(10.0, terrain.feature_m / 40.0), span / 2500.0)
+        floor = 0.0 if cell is None else 0.1 * float(min(cell[0], cell[1]))
+        self.raster_m = max(min(10.0, terrain.feature_m / 40.0), span / 2500.0, floor)
         self._build_slope_raster()
 
     def _build_slope_raster(self) -> None:
@@ -936,12 +952,12 @@ def scenario_model(scenario, reach_m: float | None = None, clearance_m: float | 
         if clr != model.clearance_m:
             model = model.with_clearance(clr)
         return model if ceiling == model.max_agl_m else model.with_ceiling(ceiling)
-    key = (scenario.terrain.key, scenario.world.size_m, clr, reach_m)
+    key = (scenario.terrain.key, scenario.world.size_m, scenario.world.cell_m, clr, reach_m)
     m = _MODEL_CACHE.get(key)
     if m is None:
         if len(_MODEL_CACHE) > 16:
             _MODEL_CACHE.clear()
-        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m)
+        m = ClearanceModel(scenario.terrain, scenario.size, clr, reach_m=reach_m, cell_m=scenario.cell)
         _MODEL_CACHE[key] = m
     return m if ceiling is None else m.with_ceiling(ceiling)
 

@@ -131,7 +131,8 @@ class World:
             if self._model is None:
                 self._model = self._timed("model", lambda: ClearanceModel(self.terrain, self.size_m,
                                                                           self.clearance_m,
-                                                                          max_agl_m=self.max_agl_m))
+                                                                          max_agl_m=self.max_agl_m,
+                                                                          cell_m=self.cell_m))
             return self._model
 
     @property

@@ -101,3 +101,25 @@ def test_an_uncertified_segment_whose_samples_keep_the_clearance_says_so(small):
     assert not chk.collision_free and chk.min_clearance_m > small.clearance_m
     assert "could not be certified to keep" in chk.message and "comes closer" not in chk.message
     assert check_path(small, seg).collision_free  # the scenario's own model certifies it
+
+
+def test_the_slope_raster_scales_with_the_grid_not_a_fixed_count():
+    """A world's model sizes its slope raster by the grid it serves: the reach is the clearance plus the
+    longest graph edge (1 x 2 x 2 cells, at most 300 m) and the spacing at least a tenth of a horizontal
+    cell. A 300 m world on 2.5 m cells had a 2500 x 2500 raster with a 1.4 km margin (400 MB, an
+    outside sweep); the bundled 100 m worlds keep theirs (c + 300 m, 10 m)."""
+    import acoplan
+    from acoplan import ClearanceModel
+    from acoplan.terrain import PeakTerrain
+
+    t = PeakTerrain(100.0, [[150.0, 150.0, 20.0, 4.0, 4.0]])  # a mast: fine relief, a fine raster
+    m = ClearanceModel(t, [300.0, 300.0, 160.0], 5.0, cell_m=[2.5, 2.5, 1.25])
+    longest = float(np.sqrt(1.25 ** 2 + 4 * 2.5 ** 2 + 4 * 2.5 ** 2))
+    assert m.reach_m == pytest.approx(5.0 + 25.0) and longest < 25.0
+    assert m.raster_m >= 0.25 and m._gloc.shape[1] * m._gloc.shape[2] <= (420.0 / 0.25 + 2) ** 2
+    legacy = ClearanceModel(t, [300.0, 300.0, 160.0], 5.0)
+    assert legacy.reach_m == 305.0 and legacy._gloc.shape[1] >= 2500  # (the count cap)
+    big = ClearanceModel(t, [10000.0, 10000.0, 2000.0], 50.0, cell_m=[50.0, 50.0, 50.0])
+    assert big.reach_m == pytest.approx(50.0 + 150.0)
+    w = acoplan.World(acoplan.Scenario.load("complex"))
+    assert w.model.reach_m == 350.0 and w.model.raster_m == 10.0
