@@ -173,6 +173,56 @@ def test_a_seed_along_the_top_of_a_thin_world_refines_inside_the_box():
     assert p.min() >= 0.0 and (p <= np.asarray(thin.world.size_m)).all()
 
 
+def test_curvature_bound_of_cubic_pieces_holds_and_is_tight():
+    """curvature_bound is above the curvature |r' x r''| / |r'|^3 sampled densely on random cubic pieces (wild
+    ones: radii down to centimetres); on pieces that fly a quarter turn of radius 100 m at constant speed it
+    is 1 / 100 to 1 %."""
+    from trajopt.check import curvature_bound
+    from trajopt.result import hermite_coefficients
+
+    rng = np.random.default_rng(7)
+    t = np.cumsum(np.r_[0.0, rng.uniform(0.2, 0.6, 40)])
+    p = np.cumsum(rng.normal(0.0, 5.0, (41, 3)), axis=0)
+    v = rng.normal(0.0, 12.0, (41, 3))
+    c = hermite_coefficients(t, p, v)
+    h = np.diff(t)
+    for parts in (1, 16):
+        kb, slow = curvature_bound(c, h, pieces=parts)
+        for k in range(len(h)):
+            x = np.linspace(0.0, h[k], 4001)
+            r1 = (3 * c[0, k] * x[:, None] + 2 * c[1, k]) * x[:, None] + c[2, k]
+            r2 = 6 * c[0, k] * x[:, None] + 2 * c[1, k]
+            sp = np.linalg.norm(r1, axis=1)
+            kap = np.linalg.norm(np.cross(r1, r2), axis=1) / sp ** 3
+            assert kap.max() <= kb[k] and slow[k] <= sp.min() + 1e-9
+    # a quarter circle of radius 100 m flown at 10 m/s, in eight Hermite pieces
+    th = np.linspace(0.0, np.pi / 2, 9)
+    tt = th * 100.0 / 10.0
+    pos = np.stack([100 * np.cos(th), 100 * np.sin(th), np.zeros(9)], axis=1)
+    vel = np.stack([-10 * np.sin(th), 10 * np.cos(th), np.zeros(9)], axis=1)
+    kb, _ = curvature_bound(hermite_coefficients(tt, pos, vel), np.diff(tt), pieces=16)
+    assert np.allclose(kb, 0.01, rtol=0.01)
+
+
+def test_the_check_certifies_the_flown_curves_curvature_between_samples(sc):
+    """Samples on a straight line (Menger curvature 0) with velocities tilted to and fro: the flown curve,
+    the Hermite through them that traj(t) evaluates, turns tighter than the minimum radius between the
+    samples, and the check says so (an outside sweep found a refined trajectory turning at 194 m against
+    200 m between its 5 m samples, reported feasible)."""
+    t = np.arange(0.0, 21.0)
+    p = np.stack([np.linspace(1000.0, 1100.0, 21), np.full(21, 1000.0), np.full(21, 900.0)], axis=1)
+    tilt = np.where(np.arange(21) % 2 == 0, 1.0, -1.0) * 1.5
+    v = np.stack([np.full(21, 5.0), tilt, np.zeros(21)], axis=1)
+    res = check_trajectory(sc, t, p, velocities_mps=v, v_start=v[0], v_end=v[-1])
+    kinds = [f[0] for f in res.failures]
+    assert "infeasible_curvature" in kinds, res.failures
+    assert any("curvature of the flown curve" in f[1] for f in res.failures)
+    # the same samples with velocities along the line: nothing to say about the curvature
+    v[:, 1] = 0.0
+    res = check_trajectory(sc, t, p, velocities_mps=v, v_start=v[0], v_end=v[-1])
+    assert "infeasible_curvature" not in [f[0] for f in res.failures]
+
+
 def test_impossible_turn_radius_is_a_status(sc, astar_seed):
     lim = Limits.from_scenario(sc).replace(min_turn_radius_m=1e6)
     tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))

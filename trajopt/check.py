@@ -54,6 +54,13 @@ chord c = p_k+1 - p_k, unit u), all bounds rigorous:
   lowered by that (rounded up to a 1-2-5 step);
 * climb and sink: the vertical velocity of each piece is a quadratic in t,
   whose range is exact (ends and vertex);
+* curvature: |r' x r''| / |r'|^3 bounded per piece (:func:`curvature_bound`,
+  Bernstein bounds of two quartics, on sixteenths of the pieces where the
+  whole piece's bound is not enough) <= (1 + curvature_tolerance) /
+  min_turn_radius, wherever the speed is at least 5 % of v_max (from rest
+  the curvature of a cubic is unbounded and a turn radius means nothing);
+  an outside sweep found a trajectory checked at its samples only turning
+  at 194 m against 200 m between them;
 * boundary state: velocities_mps[0] and [-1] equal v_start and v_end.
 """
 
@@ -75,6 +82,8 @@ __all__ = ["TrajectoryCheck", "check_trajectory", "finite_difference_kinematics"
 
 #: check_path's spacing of the exact clearance samples (its default ``spacing_m``)
 _CHECK_SPACING_M = 5.0
+# the flown curve's curvature is checked where its speed is at least this fraction of v_max
+_CURVATURE_MIN_SPEED = 0.05
 
 
 @dataclass(frozen=True)
@@ -175,6 +184,55 @@ def curve_bounds(times_s, positions_m, velocities_mps) -> dict:
     return dict(accel_max=accel_max, speed_bound=speed_bound, deviation=deviation, lo=lo, hi=hi, coefficients=c)
 
 
+def _quartic_range(a, x0, d):
+    """Bernstein bounds (lo, hi) of the quartics sum_i a[..., i] x^i on [x0, x0 + d] (broadcasting a (..., 5)
+    with x0 and d (...)): the coefficients of q(s) = p(x0 + d s) on [0, 1] in the Bernstein basis hold the
+    polynomial's range between their least and largest."""
+    from math import comb
+
+    b = []  # power coefficients of q in s
+    for j in range(5):
+        acc = 0.0
+        for i in range(j, 5):
+            acc = acc + comb(i, j) * a[..., i] * x0 ** (i - j)
+        b.append(acc * d ** j)
+    beta = [sum(comb(k, j) / comb(4, j) * b[j] for j in range(k + 1)) for k in range(5)]
+    beta = np.stack(beta, axis=-1)
+    return beta.min(axis=-1), beta.max(axis=-1)
+
+
+def curvature_bound(coefficients, h, pieces: int = 1):
+    """An upper bound of the curvature |r' x r''| / |r'|^3 of each cubic piece (coefficients as
+    :func:`trajopt.result.hermite_coefficients`, durations h), and a lower bound of its speed, over
+    ``pieces`` equal parts of each (the bounds tighten as the parts shrink).
+
+    With r' = 3 c0 x^2 + 2 c1 x + c2 and r'' = 6 c0 x + 2 c1, the cross product is the quadratic
+    N = -6 (c0 x c1) x^2 + 6 (c2 x c0) x + 2 (c2 x c1): |N|^2 and |r'|^2 are quartics, bounded on each
+    part by their Bernstein coefficients. Returns (curvature bound, speed bound from below); the
+    curvature bound is inf where the speed bound is 0."""
+    c0, c1, c2 = coefficients[0], coefficients[1], coefficients[2]
+    A = -6.0 * np.cross(c0, c1)
+    B = 6.0 * np.cross(c2, c0)
+    C = 2.0 * np.cross(c2, c1)
+    P, Q, R = 3.0 * c0, 2.0 * c1, c2
+
+    def quartic(u, v, w):  # |u x^2 + v x + w|^2
+        dot = lambda a, b: np.sum(a * b, axis=-1)  # noqa: E731
+        return np.stack([dot(w, w), 2.0 * dot(v, w), dot(v, v) + 2.0 * dot(u, w), 2.0 * dot(u, v), dot(u, u)],
+                        axis=-1)
+
+    qn = quartic(A, B, C)[:, None, :]
+    qv = quartic(P, Q, R)[:, None, :]
+    d = (np.asarray(h, dtype=float) / pieces)[:, None]
+    x0 = d * np.arange(pieces)[None, :]
+    _, n_hi = _quartic_range(qn, x0, d)
+    v_lo, _ = _quartic_range(qv, x0, d)
+    v_lo = np.maximum(v_lo, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kap = np.where(v_lo > 0.0, np.sqrt(np.maximum(n_hi, 0.0)) / v_lo ** 1.5, np.inf)
+    return kap.max(axis=1) * (1.0 + 1e-9), np.sqrt(v_lo.min(axis=1))
+
+
 def _step_up(x: float) -> float:
     """The smallest value of the 1-2-5 series (from 1 mm up) that is >= x."""
     if x <= 1e-3:
@@ -199,7 +257,7 @@ def _boundary(v, name):
     return v
 
 
-def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, failures, worst):
+def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curvature_tol, failures, worst):
     """The flown curve's checks (module docstring); appends to ``failures``, returns the curve summary."""
     cb = curve_bounds(t, p, vel)
     dev = cb["deviation"]
@@ -275,6 +333,22 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, failures, wo
             k = int(np.argmax(value))
             failures.append((f"infeasible_{word}", f"{word} rate of the flown curve: {value[k]:.2f} m/s > {rate:g} "
                                                    f"m/s between {_fmt(p[k])} and {_fmt(p[k + 1])}, t = {t[k]:.1f} s"))
+    # curvature of the flown curve, where it moves (at rest, as at a start from hover, a turn radius means
+    # nothing and the curvature of a cubic from rest is unbounded): per piece, then per sixteenth of a piece
+    # where the whole piece's bound is not enough
+    limit = (1.0 + curvature_tol) / lim.min_turn_radius_m
+    kb, slow = curvature_bound(cb["coefficients"], h)
+    again = np.flatnonzero(kb > limit)
+    if again.size:
+        kb[again], slow[again] = curvature_bound(cb["coefficients"][:, again], h[again], pieces=16)
+    moving = slow >= _CURVATURE_MIN_SPEED * lim.v_max_mps
+    kb = np.where(moving, kb, 0.0)
+    info["max_curvature_bound_per_m"] = float(kb.max(initial=0.0))
+    if kb.size and kb.max() > limit:
+        k = int(np.argmax(kb))
+        failures.append(("infeasible_curvature", f"curvature of the flown curve: up to {kb[k]:.5f} 1/m (radius "
+                                                 f"{1.0 / kb[k]:.1f} m) > 1/{lim.min_turn_radius_m:g} between "
+                                                 f"{_fmt(p[k])} and {_fmt(p[k + 1])}, t = {t[k]:.1f} s"))
     # world box
     size = scenario.size
     out = np.maximum(-cb["lo"], cb["hi"] - size).max(axis=1)
@@ -348,7 +422,8 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
     curve_info = None
     curve_failures: list = []
     if vel is not None and not np.any(dt <= 0):
-        curve_info = _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curve_failures, worst)
+        curve_info = _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curvature_tol, curve_failures,
+                                  worst)
     failures += [f for f in curve_failures if f[0] in ("infeasible_clearance", "infeasible_ceiling")]
     # curvature
     kap = discrete_curvature(p)
@@ -360,6 +435,8 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
             failures.append(("infeasible_curvature",
                              f"curvature: {kmax:.5f} 1/m (radius {1 / kmax:.1f} m) > 1/{lim.min_turn_radius_m:g} "
                              f"at {_fmt(p[i])}, t = {t[i]:.1f} s"))
+    if not any(f[0] == "infeasible_curvature" for f in failures):
+        failures += [f for f in curve_failures if f[0] == "infeasible_curvature"]
     # time, speed, acceleration
     if np.any(dt <= 0):
         k = int(np.argmin(dt))
