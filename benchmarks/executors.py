@@ -338,6 +338,7 @@ class DaskExecutor:
         self.cluster = None
         self._token = os.urandom(4).hex()
         self._slot_of: dict = {}
+        self._submitted = 0
         self._slots: tuple = (None, [])  # (monotonic time, slots) of the last answer
         self._distributed = distributed
         # paths the workers import (a plugin given as a .py file): absolute, as the workers' cwd may differ
@@ -396,10 +397,30 @@ class DaskExecutor:
 
     def submit(self, slot: str, task: dict):
         addr = slot.split("#", 1)[0]
-        fut = self.client.submit(run_task, task, key=f"acoplan-run-{task['key']}-{self._token}",
+        self._submitted += 1
+        fut = self.client.submit(run_task, task, key=f"acoplan-run-{task['key']}-{self._token}-{self._submitted}",
                                  workers=[addr], allow_other_workers=True, pure=False)
         self._slot_of[fut] = slot
         return fut
+
+    def stranded(self, handles) -> list:
+        """Those of ``handles`` (runs submitted to workers that are gone) that no live worker runs and that
+        are not done: dask leaves a run restricted to a dead worker's address waiting for ever when no
+        other worker could take it at that moment (a cluster of one worker, killed and restarted at a
+        new address), instead of running it on the newcomer."""
+        try:
+            running = {k for keys in self.client.processing().values() for k in keys}
+        except Exception:  # noqa: BLE001 - the scheduler is gone: slots() says so next
+            return []
+        return [h for h in handles if not h.done() and h.key not in running]
+
+    def abandon(self, handle) -> None:
+        """Forget a submitted run (it is handed out again)."""
+        self._slot_of.pop(handle, None)
+        try:
+            self.client.cancel([handle], force=True)
+        except Exception:  # noqa: BLE001
+            pass
 
     def wait(self, handles, timeout=None) -> set:
         try:

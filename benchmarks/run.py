@@ -117,6 +117,8 @@ SEED_FREE = "seed-free"
 SEED_FREE_BUDGET_S = 30.0
 #: a dask sweep whose cluster has had no worker this long gives up (finished runs are kept)
 NO_WORKER_TIMEOUT_S = 300.0
+# how long a run's worker must have been gone before the run is handed out again if no worker runs it
+ORPHAN_GRACE_S = 5.0
 
 
 class UsageError(Exception):
@@ -645,8 +647,21 @@ class Benchmark:
         queue = TaskQueue(ready)
         inflight: dict = {}  # handle -> (task, slot)
         no_worker_since = None
+        gone_since: dict = {}  # handle -> when its slot's worker was first seen gone
         while queue or inflight:
             slots = ex.slots()
+            # runs whose worker died and that no other worker took up (dask, a cluster of one): handed out again
+            now = time.monotonic()
+            live_slots = set(slots)
+            for h in [h for h, (_, slot) in inflight.items() if slot not in live_slots]:
+                gone_since.setdefault(h, now)
+            late = [h for h, t0 in gone_since.items() if h in inflight and now - t0 >= ORPHAN_GRACE_S]
+            if late and hasattr(ex, "stranded"):
+                for h in ex.stranded(late):
+                    task, _slot = inflight.pop(h)
+                    gone_since.pop(h, None)
+                    ex.abandon(h)
+                    queue.append(task)
             if slots:
                 no_worker_since = None
             elif no_worker_since is None:
@@ -675,6 +690,7 @@ class Benchmark:
                 continue
             for h in ex.wait(list(inflight), timeout=1.0):
                 task, _slot = inflight.pop(h)
+                gone_since.pop(h, None)
                 try:
                     rec = ex.result(h)
                 except TaskRequeued:  # it was waiting behind a run whose worker died: not run yet

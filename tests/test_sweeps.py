@@ -434,16 +434,19 @@ def _alive(pid: int) -> bool:
 
 @needs_dask
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
-def test_a_killed_dask_worker_loses_no_run(family_file, tmp_path):
-    """A LocalCluster(n_workers=2, threads_per_worker=1, processes=True); the sweep runs against it as an
+@pytest.mark.parametrize("n_workers", [2, 1])
+def test_a_killed_dask_worker_loses_no_run(family_file, tmp_path, n_workers):
+    """A LocalCluster(n_workers, threads_per_worker=1, processes=True); the sweep runs against it as an
     existing cluster (dask://); one worker process is SIGKILLed mid-sweep. The sweep completes, every run is
-    recorded exactly once, none is an error."""
+    recorded exactly once, none is an error. With one worker (an outside sweep: the sweep waited for ever)
+    its nanny restarts it at a new address, and the runs dask left waiting for the dead one are handed out
+    again."""
     from distributed import Client, LocalCluster
 
     plugin = tmp_path / "sleepy_plugin.py"
     plugin.write_text(SLEEPY)
     out = tmp_path / "o"
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None)
     client = Client(cluster)
     proc = None
