@@ -534,7 +534,7 @@ def _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, seg
         extra = ""
         if pdef.hasApproximateSolution():
             extra = f"; its best approximate path ends {pdef.getSolutionDifference() * u:.1f} m from the goal"
-        runs = f"{iterations_run} iterations, " if iterations_run is not None else ""
+        runs = f"ran {iterations_run} iterations, " if iterations_run is not None else ""
         return _no_path(name, f"{cls_name} found no path to the goal within the budget ({budget}, "
                               f"{runs}status {status}){extra}",
                         history=history, time_s=time.perf_counter() - t0, graph_time_s=graph_time, seed=seed,

@@ -121,6 +121,11 @@ def test_unreachable_goal_is_infeasible_within_budget(walled, name):
     assert res.path.shape == (0, 3) and res.length_m == math.inf
     assert res.history == () and res.iterations is None
     assert res.info["solve_s"] < 1.0 and res.time_s < 2.0
+    # a budget of iterations is named once, and what ran beside it (an outside sweep: "2000 iterations, 2000
+    # iterations, status ...")
+    res = acoplan.plan(walled, name, seed=0, time_s=None, max_iterations=300)
+    assert res.status == "infeasible"
+    assert "(300 iterations, ran 300 iterations, status" in res.message, res.message
 
 
 def test_generic_entry_and_names(blocked):
