@@ -566,8 +566,8 @@ class ClearanceModel:
     cell_m : (3,) array_like, optional
         The grid's cells, when the model serves a grid: they set the default
         ``reach_m`` and keep the slope raster's spacing at least a tenth of a
-        horizontal cell (a 300 m world on a 0.5 m DEM had a 2500 x 2500 raster
-        with a 1.4 km margin: 400 MB for any world, however small).
+        horizontal cell, so that the raster's size follows the world's, not a
+        fixed count of posts (docs/performance.md).
     """
 
     def __init__(self, terrain: TerrainModel, extent_m, clearance_m: float, reach_m: float | None = None,

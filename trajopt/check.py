@@ -201,10 +201,11 @@ def _quartic_range(a, x0, d):
     return beta.min(axis=-1), beta.max(axis=-1)
 
 
-def curvature_bound(coefficients, h, pieces: int = 1):
+def curvature_bound(coefficients, h, pieces: int = 1, min_speed: float = 0.0):
     """An upper bound of the curvature |r' x r''| / |r'|^3 of each cubic piece (coefficients as
     :func:`trajopt.result.hermite_coefficients`, durations h), and a lower bound of its speed, over
-    ``pieces`` equal parts of each (the bounds tighten as the parts shrink).
+    ``pieces`` equal parts of each (the bounds tighten as the parts shrink); parts whose speed may be
+    below ``min_speed`` count 0.
 
     With r' = 3 c0 x^2 + 2 c1 x + c2 and r'' = 6 c0 x + 2 c1, the cross product is the quadratic
     N = -6 (c0 x c1) x^2 + 6 (c2 x c0) x + 2 (c2 x c1): |N|^2 and |r'|^2 are quartics, bounded on each
@@ -230,6 +231,7 @@ def curvature_bound(coefficients, h, pieces: int = 1):
     v_lo = np.maximum(v_lo, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         kap = np.where(v_lo > 0.0, np.sqrt(np.maximum(n_hi, 0.0)) / v_lo ** 1.5, np.inf)
+    kap = np.where(v_lo >= min_speed * min_speed, kap, 0.0) if min_speed > 0.0 else kap
     return kap.max(axis=1) * (1.0 + 1e-9), np.sqrt(v_lo.min(axis=1))
 
 
@@ -337,12 +339,11 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curvature_to
     # nothing and the curvature of a cubic from rest is unbounded): per piece, then per sixteenth of a piece
     # where the whole piece's bound is not enough
     limit = (1.0 + curvature_tol) / lim.min_turn_radius_m
-    kb, slow = curvature_bound(cb["coefficients"], h)
+    v_min = _CURVATURE_MIN_SPEED * lim.v_max_mps
+    kb, _ = curvature_bound(cb["coefficients"], h, min_speed=v_min)
     again = np.flatnonzero(kb > limit)
     if again.size:
-        kb[again], slow[again] = curvature_bound(cb["coefficients"][:, again], h[again], pieces=16)
-    moving = slow >= _CURVATURE_MIN_SPEED * lim.v_max_mps
-    kb = np.where(moving, kb, 0.0)
+        kb[again], _ = curvature_bound(cb["coefficients"][:, again], h[again], pieces=16, min_speed=v_min)
     info["max_curvature_bound_per_m"] = float(kb.max(initial=0.0))
     if kb.size and kb.max() > limit:
         k = int(np.argmax(kb))
