@@ -202,3 +202,34 @@ def test_scene_renders_in_chromium(scene, tmp_path):
     traj_px = int((np.linalg.norm(px - 0.85 * fast, axis=1) < 45).sum())
     assert path_px > 300, f"the A* path shows in {path_px} pixels"
     assert traj_px > 300, f"the trajectory (near v_max: turbo's dark red) shows in {traj_px} pixels"
+
+
+def test_the_camera_turns_to_a_path_the_terrain_hides_from_the_default_view():
+    """Two ridges along x with the path in the valley between them: from the default south-south-west
+    view the near ridge hides the path (an outside sweep's screenshot showed only the ridge), so the view
+    turns to one that sees it; over open ground the default stays."""
+    from trajopt.view import _camera_direction, _camera_views
+
+    xs = np.linspace(0.0, 5.0, 101)
+    ys = np.linspace(0.0, 3.0, 61)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    ridges = 1.2 * (np.exp(-((Y - 1.0) / 0.25) ** 2) + np.exp(-((Y - 2.0) / 0.25) ** 2))
+    tv = np.stack([X.ravel(), Y.ravel(), ridges.ravel()], axis=1)
+    path = np.stack([np.linspace(0.2, 4.8, 50), np.full(50, 1.5), np.full(50, 0.11)], axis=1)
+    target = np.array([2.5, 1.5, 0.4])
+    default = _camera_views()[0]
+
+    def hidden(d):
+        cam = target + 8.0 * d
+        t = np.linspace(0.02, 1.0, 200)
+        ray = path[:, None, :] + t[None, :, None] * (cam - path)[:, None, :]
+        inside = (ray[..., 0] >= 0) & (ray[..., 0] <= 5) & (ray[..., 1] >= 0) & (ray[..., 1] <= 3)
+        h = 1.2 * (np.exp(-((ray[..., 1] - 1.0) / 0.25) ** 2) + np.exp(-((ray[..., 1] - 2.0) / 0.25) ** 2))
+        return float((inside & (ray[..., 2] < h)).any(axis=1).mean())
+
+    assert hidden(default) > 0.5
+    d = _camera_direction(path, tv, len(xs), len(ys), target, 8.0)
+    assert hidden(d) <= 0.05 and not np.allclose(d, default)
+    flat = tv.copy()
+    flat[:, 2] = 0.0
+    assert np.allclose(_camera_direction(path, flat, len(xs), len(ys), target, 8.0), default)

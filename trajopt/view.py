@@ -393,13 +393,16 @@ def scene_html(scenario, *, paths: dict | None = None, trajectory=None, violatio
     elif trajectory is not None:
         legend.append((f"no clearance violation (< {scenario.clearance_m:g} m)", "#ffffff", "ball"))
 
-    # camera: from the south-south-west, looking down about 35 degrees at the middle of the box
+    # camera: from the south-south-west, looking down about 35 degrees at the middle of the box, unless the
+    # terrain hides the paths from there (a path along a valley behind a ridge): then the view that hides least
     top = float(tv[:, 2].max())
     target = np.array([ext[0] / 2, ext[1] / 2, 0.35 * top])
     fov = 45.0
     dist = 0.47 * math.hypot(ext[0], ext[1]) / math.tan(math.radians(fov / 2))
-    direction = np.array([-0.30, -0.80, 0.62])
-    direction /= np.linalg.norm(direction)
+    focus = [p for p in pts.values()] + [np.asarray(scenario.start)[None], np.asarray(scenario.goal)[None]]
+    if trajectory is not None:
+        focus.append(np.asarray(trajectory.positions_m, dtype=float))
+    direction = _camera_direction(fr(np.concatenate(focus)), tv, len(xs), len(ys), target, dist)
     cam = Meshcat.PerspectiveCamera(fov=fov, aspect=1.0, near=dist / 1000.0, far=dist * 20.0)
     mc.SetCamera(cam)
     mc.SetCameraPose(target + dist * direction, target)
@@ -411,6 +414,47 @@ def scene_html(scenario, *, paths: dict | None = None, trajectory=None, violatio
     del mc  # stops its server
     legend_div = _legend_html(head, note, legend, speed_legend)
     return text.replace("</body>", legend_div + "\n</body>", 1)
+
+
+def _camera_views():
+    """Viewing directions (unit vectors from the target to the camera), the default first: from the
+    south-south-west about 35 degrees down, then the other seven eighths of the compass at that
+    elevation, then all eight about 60 degrees down, then from nearly overhead."""
+    base = math.atan2(-0.80, -0.30)
+    out = []
+    for z in (0.62 / math.hypot(0.30, 0.80), 1.7):
+        for k in range(8):
+            a = base + k * math.pi / 4.0
+            out.append(np.array([math.cos(a), math.sin(a), z]))
+    out.append(np.array([-0.05, -0.15, 1.0]))
+    return [d / np.linalg.norm(d) for d in out]
+
+
+def _camera_direction(focus, tv, nx: int, ny: int, target, dist: float) -> np.ndarray:
+    """The first of :func:`_camera_views` from which the terrain mesh ``tv`` (scene units, nx x ny
+    vertices) hides at most 2 % of the ``focus`` points (paths, trajectory, start, goal), else the one
+    that hides the fewest: a point is hidden when the straight line from it to the camera passes under
+    the mesh (its nearest vertex) anywhere."""
+    xs = tv[::ny, 0]
+    ys = tv[:ny, 1]
+    hs = tv[:, 2].reshape(nx, ny)
+    q = focus[np.unique(np.linspace(0, len(focus) - 1, min(len(focus), 300)).round().astype(int))]
+    t = np.linspace(0.02, 1.0, 64)
+    dx = (xs[-1] - xs[0]) / max(nx - 1, 1)
+    dy = (ys[-1] - ys[0]) / max(ny - 1, 1)
+    best, best_seen = None, -1.0
+    for d in _camera_views():
+        cam = np.asarray(target) + dist * d
+        ray = q[:, None, :] + t[None, :, None] * (cam - q)[:, None, :]
+        ix = np.clip(np.rint((ray[..., 0] - xs[0]) / dx), 0, nx - 1).astype(np.int64)
+        iy = np.clip(np.rint((ray[..., 1] - ys[0]) / dy), 0, ny - 1).astype(np.int64)
+        over = (ray[..., 0] >= xs[0]) & (ray[..., 0] <= xs[-1]) & (ray[..., 1] >= ys[0]) & (ray[..., 1] <= ys[-1])
+        seen = 1.0 - float((over & (ray[..., 2] < hs[ix, iy])).any(axis=1).mean())
+        if seen >= 0.98:
+            return d
+        if seen > best_seen:
+            best, best_seen = d, seen
+    return best
 
 
 def write_scene_html(path, scenario, *, paths: dict | None = None, trajectory=None, violations=None,
