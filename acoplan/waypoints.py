@@ -53,7 +53,12 @@ a floor so that a nearly straight waypoint does not have to be hit within centim
 and ``max_acceptance`` half the shorter adjacent leg (two turns must not overlap). The
 first and last waypoints have no turn (Δψ = 0: the floor). A turn flown on that arc
 stays within R (1 - cos(Δψ / 2)) of the certified legs (the arc's midpoint is that far
-from both legs): :attr:`Waypoints.max_turn_offset_m` reports the largest.
+from both legs). An acceptance radius a other than the tangent distance (the floor above
+it, the cap below it) starts the same arc |a - R tan(Δψ / 2)| earlier or later along the
+first leg, which moves its end that times sin(Δψ) off the second leg's line:
+:attr:`Waypoints.turn_offset_m` is the sum per waypoint, :attr:`max_turn_offset_m` the
+largest. The legs are certified, the turns are not: a turn keeps the clearance when the
+legs' margin above it covers that offset.
 
 This module does not import trajopt; a trajectory is anything with ``positions_m``.
 """
@@ -126,11 +131,23 @@ class Waypoints:
         return float(self.leg_deviation_m.max()) if len(self.leg_deviation_m) else 0.0
 
     @property
+    def turn_offset_m(self) -> np.ndarray:
+        """(M,) how far a turn at each waypoint may leave the certified legs (module docstring): the
+        minimum-radius arc's R (1 - cos(Δψ/2)), plus |a - R tan(Δψ/2)| sin(Δψ) for an acceptance radius a
+        that starts the turn earlier (a floor above the tangent distance) or later (a cap below it)."""
+        ang = np.asarray(self.turn_angle_rad, dtype=float)
+        R = float(self.turn_radius_m)
+        with np.errstate(over="ignore", invalid="ignore"):
+            tangent = R * np.tan(np.minimum(0.5 * ang, 0.5 * math.pi - 1e-9))
+        shift = np.abs(np.asarray(self.acceptance_radius_m, dtype=float) - tangent) * np.sin(ang)
+        return R * (1.0 - np.cos(0.5 * ang)) + np.where(ang > 0.0, shift, 0.0)
+
+    @property
     def max_turn_offset_m(self) -> float:
-        """Largest distance of a minimum-radius turn arc from the certified legs: max R (1 - cos(Δψ/2))."""
+        """The largest of :attr:`turn_offset_m` (0 without turns)."""
         if not len(self.turn_angle_rad):
             return 0.0
-        return float((self.turn_radius_m * (1.0 - np.cos(0.5 * self.turn_angle_rad))).max())
+        return float(self.turn_offset_m.max())
 
     def leg_speeds(self, cruise_mps: float, max_climb_mps: float | None = None,
                    max_sink_mps: float | None = None) -> np.ndarray:

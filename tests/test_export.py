@@ -181,6 +181,22 @@ def test_acceptance_radius_formula():
     assert r[1] == pytest.approx(200.0 * math.tan(math.radians(15)))
 
 
+def test_turn_offset_counts_the_acceptance_radius_written(sc):
+    """A turn flown at radius R from an acceptance radius a starts |a - R tan(Δψ/2)| away from the tangent
+    point, which ends it that times sin(Δψ) off the next leg: with a floor of 500 m the old figure,
+    R (1 - cos(Δψ/2)) alone, said 0.57 m for turns cutting tens of metres (an outside sweep)."""
+    c, s_ = math.cos(math.radians(20)), math.sin(math.radians(20))
+    pts = [[1000.0, 1000.0, 900.0], [3000.0, 1000.0, 900.0], [3000.0 + 2000.0 * c, 1000.0 + 2000.0 * s_, 900.0]]
+    tight = waypoints_from_points(sc, pts, turn_radius_m=200.0, min_acceptance_m=1.0)
+    arc = 200.0 * (1.0 - math.cos(math.radians(10)))
+    assert tight.acceptance_radius_m[1] == pytest.approx(200.0 * math.tan(math.radians(10)))
+    assert tight.max_turn_offset_m == pytest.approx(arc)
+    wide = waypoints_from_points(sc, pts, turn_radius_m=200.0, min_acceptance_m=500.0)
+    assert wide.acceptance_radius_m[1] == pytest.approx(500.0)
+    shift = (500.0 - 200.0 * math.tan(math.radians(10))) * math.sin(math.radians(20))
+    assert wide.max_turn_offset_m == pytest.approx(arc + shift) and wide.max_turn_offset_m > 150.0
+
+
 def test_bad_arguments_are_named(sc, ridge_track):
     with pytest.raises(ValueError, match="tolerance_m"):
         reduce_waypoints(sc, ridge_track, tolerance_m=0.0)

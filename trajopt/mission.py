@@ -254,6 +254,9 @@ def summary(run: MissionRun) -> list[str]:
         lines.append(f"  waypoints {wp.count}, max deviation {wp.max_deviation_m:.2f} m (tolerance "
                      f"{wp.tolerance_m:g} m), {'certified' if wp.certified else 'NOT certified'}, "
                      f"min clearance {wp.check.min_clearance_m:.1f} m")
+        lines.append(f"    turns at the waypoints may leave the legs by up to {wp.max_turn_offset_m:.2f} m (flown at "
+                     f"the {wp.turn_radius_m:g} m turn radius from the acceptance radii written; the legs are "
+                     f"certified, the turns are not)")
         v = sc.vehicle
         speeds = wp.leg_speeds(v.v_max_mps, getattr(v, "max_climb_mps", None), getattr(v, "max_sink_mps", None))
         slow = speeds < v.v_max_mps
