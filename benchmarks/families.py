@@ -278,6 +278,12 @@ class Family:
                 f"{self.altitude_m.describe()} above the terrain; clearance {self.clearance_m:g} m")
 
 
+def _num(x) -> str:
+    """A number for a message: whole numbers in full (10000, not 1e+04), others as %g."""
+    x = float(x)
+    return f"{int(x):d}" if x.is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
 class _Check:
     def __init__(self, source: str):
         self.source = source
@@ -312,13 +318,13 @@ class _Check:
             self.add(key, f"must be finite, got {x}")
             return None
         if positive and x <= 0:
-            self.add(key, f"must be positive, got {x:g}")
+            self.add(key, f"must be positive, got {_num(x)}")
             return None
         if lo is not None and x < lo:
-            self.add(key, f"must be at least {lo:g}, got {x:g}")
+            self.add(key, f"must be at least {_num(lo)}, got {_num(x)}")
             return None
         if hi is not None and x > hi:
-            self.add(key, f"must be at most {hi:g}, got {x:g}")
+            self.add(key, f"must be at most {_num(hi)}, got {_num(x)}")
             return None
         return x
 

@@ -154,6 +154,13 @@ def test_a_bad_family_names_the_key(tmp_path, change, key):
     assert any(f": {key}:" in p for p in exc.value.problems), exc.value.problems
 
 
+def test_limits_in_messages_are_whole_numbers_when_whole(tmp_path):
+    """A hill count of 1e8 said "must be at most 10000, got 1e+08" (an outside sweep): whole numbers in full."""
+    with pytest.raises(F.FamilyError) as exc:
+        F.load_family(write(tmp_path, TINY.replace("count = [1, 3]", "count = [1, 100000000]")))
+    assert any("must be at most 10000, got 100000000" in p for p in exc.value.problems), exc.value.problems
+
+
 def test_every_problem_is_listed_at_once(tmp_path):
     text = TINY.replace("count = [1, 3]", "count = [3, 1]").replace('kind = "peaks"', 'kind = "x"')
     with pytest.raises(F.FamilyError) as exc:
