@@ -1065,9 +1065,10 @@ class Scenario:
         if "peaks" in changes:
             pk = changes["peaks"]
             if not isinstance(pk, (tuple, list)) or not all(isinstance(p, Peak) for p in pk):
-                raise TypeError("Scenario.replace: peaks must be a sequence of acoplan.scenario.Peak, got "
-                                f"{type(pk).__name__}" + ("" if not isinstance(pk, (tuple, list)) else
-                                                          " holding " + ", ".join(sorted({type(p).__name__ for p in pk}))))
+                held = "" if not isinstance(pk, (tuple, list)) else \
+                    " holding " + ", ".join(sorted({type(p).__name__ for p in pk}))
+                raise TypeError(f"Scenario.replace: peaks must be a sequence of acoplan.scenario.Peak, got "
+                                f"{type(pk).__name__}{held}")
             changes = {**changes, "peaks": tuple(pk)}
         sc = dataclasses.replace(self, **changes)
         if self.terrain_model is not None:

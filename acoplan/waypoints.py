@@ -137,9 +137,7 @@ class Waypoints:
         that starts the turn earlier (a floor above the tangent distance) or later (a cap below it)."""
         ang = np.asarray(self.turn_angle_rad, dtype=float)
         R = float(self.turn_radius_m)
-        with np.errstate(over="ignore", invalid="ignore"):
-            tangent = R * np.tan(np.minimum(0.5 * ang, 0.5 * math.pi - 1e-9))
-        shift = np.abs(np.asarray(self.acceptance_radius_m, dtype=float) - tangent) * np.sin(ang)
+        shift = np.abs(np.asarray(self.acceptance_radius_m, dtype=float) - _tangent_distance(R, ang)) * np.sin(ang)
         return R * (1.0 - np.cos(0.5 * ang)) + np.where(ang > 0.0, shift, 0.0)
 
     @property
@@ -194,6 +192,12 @@ def track_points(track) -> np.ndarray:
     return pts
 
 
+def _tangent_distance(turn_radius_m: float, angle) -> np.ndarray:
+    """R tan(Δψ/2): how far before the waypoint a turn of radius R through Δψ starts (huge near a reversal)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(turn_radius_m) * np.tan(np.minimum(0.5 * np.asarray(angle, dtype=float), 0.5 * math.pi - 1e-9))
+
+
 def acceptance_radii(points_m, turn_radius_m: float, min_acceptance_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(acceptance radius, turn angle) per waypoint: clip(R tan(Δψ/2), floor, half the shorter leg)."""
     p = np.asarray(points_m, dtype=float).reshape(-1, 3)
@@ -208,9 +212,7 @@ def acceptance_radii(points_m, turn_radius_m: float, min_acceptance_m: float) ->
         u = d / np.maximum(length, 1e-12)[:, None]
         cosang = np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0)
         angle[1:-1] = np.arccos(cosang)
-    # (tan(Δψ/2) grows without bound near a reversal: the cap below decides there)
-    with np.errstate(over="ignore"):
-        want = float(turn_radius_m) * np.tan(np.minimum(0.5 * angle, 0.5 * math.pi - 1e-9))
+    want = _tangent_distance(turn_radius_m, angle)  # (near a reversal the cap below decides)
     cap = np.full(m, np.inf)
     cap[:-1] = np.minimum(cap[:-1], 0.5 * length)
     cap[1:] = np.minimum(cap[1:], 0.5 * length)

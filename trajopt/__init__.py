@@ -62,4 +62,5 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'trajopt' has no attribute {name!r}")
 
 
-_SUBMODULES = ("bench", "check", "distance", "gcs", "kto", "limits", "mission", "result", "scp", "spline", "timing", "view")
+_SUBMODULES = ("bench", "check", "distance", "gcs", "kto", "limits", "mission", "result", "scp", "spline", "timing",
+               "view")

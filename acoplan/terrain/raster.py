@@ -75,7 +75,8 @@ from numba.extending import overload
 from .base import TerrainModel, t_foot, t_height, t_height_grad
 from .jit import cached_kind
 
-__all__ = ["RasterData", "RasterTerrain", "DemSpec", "DemWorld", "DemError", "read_dem", "spline_cells", "subbox_edges", "MAX_POSTS"]
+__all__ = ["RasterData", "RasterTerrain", "DemSpec", "DemWorld", "DemError", "read_dem", "spline_cells", "subbox_edges",
+           "MAX_POSTS"]
 
 
 _TABLES_LOCK = threading.Lock()
@@ -1730,6 +1731,26 @@ def _to_metres(ds, band: int, path: str):
     return scale * factor, offset * factor, ", ".join(parts)
 
 
+def _posts_in_metres(ds, band: int, arr):
+    """The posts read (a masked array) as elevations in metres (:func:`_to_metres`): (z, valid, implausible,
+    how the band's values were turned into metres, "" for plain metres); implausible are the valid posts
+    outside :data:`PLAUSIBLE_M`."""
+    mask = np.ma.getmaskarray(arr)
+    scale, offset, vertical = _to_metres(ds, band, ds.name)
+    z = np.asarray(np.ma.getdata(arr), dtype=np.float64) * scale + offset
+    ok = _valid_mask(z, mask)
+    return z, ok, ok & ((z < PLAUSIBLE_M[0]) | (z > PLAUSIBLE_M[1])), vertical
+
+
+def _pixel_lonlat(tf, src, c0: int, r0: int):
+    """(lon, lat) of the centres of pixels (row, col) indexed from (r0, c0): for the problems' messages."""
+    def where(idx):
+        xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a + (r0 + idx[:, 0] + 0.5) * tf.b
+        ys = tf.f + (c0 + idx[:, 1] + 0.5) * tf.d + (r0 + idx[:, 0] + 0.5) * tf.e
+        return _lonlat(src, xs, ys)
+    return where
+
+
 def _implausible_problem(z: np.ndarray, bad: np.ndarray, where_lonlat, total: int) -> DemError:
     n = int(bad.sum())
     idx = np.argwhere(bad)
@@ -1737,7 +1758,8 @@ def _implausible_problem(z: np.ndarray, bad: np.ndarray, where_lonlat, total: in
                       zip(idx[:3], where_lonlat(idx[:3])))
     return DemError(("terrain.dem",
                      f"{n:,} post{'s' if n != 1 else ''} inside the window (of {total:,}) "
-                     f"{'have elevations' if n != 1 else 'has an elevation'} outside [{PLAUSIBLE_M[0]:g}, {PLAUSIBLE_M[1]:g}] m, e.g. {shown}: no terrain on "
+                     f"{'have elevations' if n != 1 else 'has an elevation'} outside "
+                     f"[{PLAUSIBLE_M[0]:g}, {PLAUSIBLE_M[1]:g}] m, e.g. {shown}: no terrain on "
                      f"Earth; an untagged nodata value? Tag it (gdal_edit.py -a_nodata VALUE) so that it counts as "
                      f"nodata, or choose a window without it"))
 
@@ -1789,19 +1811,8 @@ def _read_direct(ds, spec, src, win, cell_m, top_m, max_nodes, common) -> DemWor
         raise err
     size = (wx1 - wx0, wy1 - wy0)
     _check_nodes(size, cell_m, top_m, max_nodes)
-    arr = _read_posts(ds, spec.band, Window(c0, r0, nx, ny))
-    mask = np.ma.getmaskarray(arr)
-    z = np.asarray(np.ma.getdata(arr), dtype=np.float64)
-    scale, offset, vertical = _to_metres(ds, spec.band, ds.name)
-    z = z * scale + offset
-    ok = _valid_mask(z, mask)
-
-    def where(idx):
-        xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a
-        ys = tf.f + (r0 + idx[:, 0] + 0.5) * tf.e
-        return _lonlat(src, xs, ys)
-
-    odd = ok & ((z < PLAUSIBLE_M[0]) | (z > PLAUSIBLE_M[1]))
+    z, ok, odd, vertical = _posts_in_metres(ds, spec.band, _read_posts(ds, spec.band, Window(c0, r0, nx, ny)))
+    where = _pixel_lonlat(tf, src, c0, r0)
     if odd.any():
         raise _implausible_problem(z, odd, where, z.size)
     filled = 0
@@ -1897,12 +1908,7 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
         raise DemError((win_key, f"the window covers {npx:,} source pixels, more than the limit of "
                                  f"{MAX_SOURCE_PIXELS:,}; choose a smaller window"))
     sw = Window(c0, r0, c1 - c0, r1 - r0)
-    arr = _read_posts(ds, spec.band, sw)
-    mask = np.ma.getmaskarray(arr)
-    z = np.asarray(np.ma.getdata(arr), dtype=np.float64)
-    scale, offset, vertical = _to_metres(ds, spec.band, ds.name)
-    z = z * scale + offset
-    ok = _valid_mask(z, mask)
+    z, ok, odd, vertical = _posts_in_metres(ds, spec.band, _read_posts(ds, spec.band, sw))
     # nodata that the posts see: source pixels within the posts' footprint (and the kernel around it)
     foot = np.zeros_like(ok)
     fc0 = max(0, int(math.floor(cols.min())) - 1 - c0)
@@ -1910,13 +1916,7 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
     fc1 = min(z.shape[1], int(math.ceil(cols.max())) + 2 - c0)
     fr1 = min(z.shape[0], int(math.ceil(rows.max())) + 2 - r0)
     foot[fr0:fr1, fc0:fc1] = True
-
-    def where(idx):
-        xs = tf.c + (c0 + idx[:, 1] + 0.5) * tf.a + (r0 + idx[:, 0] + 0.5) * tf.b
-        ys = tf.f + (c0 + idx[:, 1] + 0.5) * tf.d + (r0 + idx[:, 0] + 0.5) * tf.e
-        return _lonlat(src, xs, ys)
-
-    odd = ok & ((z < PLAUSIBLE_M[0]) | (z > PLAUSIBLE_M[1]))
+    where = _pixel_lonlat(tf, src, c0, r0)
     if (odd & foot).any():
         raise _implausible_problem(z, odd & foot, where, int(foot.sum()))
     ok &= ~odd  # (beyond the footprint, in the kernel's margin: left out like nodata)
