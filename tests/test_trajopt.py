@@ -223,6 +223,43 @@ def test_the_check_certifies_the_flown_curves_curvature_between_samples(sc):
     assert "infeasible_curvature" not in [f[0] for f in res.failures]
 
 
+def test_a_piece_from_rest_is_checked_where_it_moves(sc):
+    """A piece from hover is slow only at its start: where its speed reaches 5 % of v_max its curvature is
+    bounded and checked (an outside sweep found a KTO trajectory from rest turning at 1018 m against 1500 m
+    at 7.5 % of v_max reported feasible: the whole piece had been skipped for its slow start)."""
+    from trajopt.check import curvature_bound
+    from trajopt.result import hermite_coefficients
+
+    lim = Limits.from_scenario(sc)
+    v_min = 0.05 * lim.v_max_mps
+    rng = np.random.default_rng(11)
+    for _ in range(30):  # the bound holds wherever the speed reaches v_min, from rest or not
+        t = np.array([0.0, rng.uniform(0.5, 6.0)])
+        p = np.array([[1000.0, 1000.0, 900.0], [1000.0, 1000.0, 900.0] + rng.normal(0.0, 15.0, 3)])
+        v = np.stack([np.zeros(3) if rng.random() < 0.5 else rng.normal(0.0, 3.0, 3), rng.normal(0.0, 10.0, 3)])
+        c = hermite_coefficients(t, p, v)
+        x = np.linspace(0.0, t[1], 20001)
+        r1 = (3 * c[0, 0] * x[:, None] + 2 * c[1, 0]) * x[:, None] + c[2, 0]
+        r2 = 6 * c[0, 0] * x[:, None] + 2 * c[1, 0]
+        sp = np.linalg.norm(r1, axis=1)
+        fast = sp >= v_min
+        kap = np.linalg.norm(np.cross(r1[fast], r2[fast]), axis=1) / sp[fast] ** 3
+        for parts in (1, 16, 256):
+            kb, _ = curvature_bound(c, np.diff(t), pieces=parts, min_speed=v_min)
+            assert kap.max(initial=0.0) <= kb[0]
+    # from rest to 12 m/s along x, 4 m aside: it turns at ~4 m once it moves; a 10 m limit is broken
+    t = np.array([0.0, 4.0])
+    p = np.array([[1000.0, 1000.0, 900.0], [1020.0, 1004.0, 900.0]])
+    v = np.array([[0.0, 0.0, 0.0], [12.0, 0.0, 0.0]])
+    loose = lim.replace(min_turn_radius_m=10.0, a_max_mps2=100.0)
+    res = check_trajectory(sc, t, p, limits=loose, velocities_mps=v, v_start=v[0], v_end=v[-1])
+    assert "infeasible_curvature" in [f[0] for f in res.failures], res.failures
+    # straight from rest: nothing to say about the curvature
+    p[1, 1] = 1000.0
+    res = check_trajectory(sc, t, p, limits=loose, velocities_mps=v, v_start=v[0], v_end=v[-1])
+    assert "infeasible_curvature" not in [f[0] for f in res.failures], res.failures
+
+
 def test_impossible_turn_radius_is_a_status(sc, astar_seed):
     lim = Limits.from_scenario(sc).replace(min_turn_radius_m=1e6)
     tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))

@@ -55,8 +55,8 @@ chord c = p_k+1 - p_k, unit u), all bounds rigorous:
 * climb and sink: the vertical velocity of each piece is a quadratic in t,
   whose range is exact (ends and vertex);
 * curvature: |r' x r''| / |r'|^3 bounded per piece (:func:`curvature_bound`,
-  Bernstein bounds of two quartics, on sixteenths of the pieces where the
-  whole piece's bound is not enough) <= (1 + curvature_tolerance) /
+  Bernstein bounds of two quartics, on 16 and then 256 parts of a piece where
+  the coarser bound is not enough) <= (1 + curvature_tolerance) /
   min_turn_radius, wherever the speed is at least 5 % of v_max (from rest
   the curvature of a cubic is unbounded and a turn radius means nothing);
   an outside sweep found a trajectory checked at its samples only turning
@@ -203,14 +203,18 @@ def _quartic_range(a, x0, d):
 
 def curvature_bound(coefficients, h, pieces: int = 1, min_speed: float = 0.0):
     """An upper bound of the curvature |r' x r''| / |r'|^3 of each cubic piece (coefficients as
-    :func:`trajopt.result.hermite_coefficients`, durations h), and a lower bound of its speed, over
-    ``pieces`` equal parts of each (the bounds tighten as the parts shrink); parts whose speed may be
-    below ``min_speed`` count 0.
+    :func:`trajopt.result.hermite_coefficients`, durations h) wherever its speed is at least
+    ``min_speed``, and a lower bound of its speed, over ``pieces`` equal parts of each (the bounds
+    tighten as the parts shrink).
 
     With r' = 3 c0 x^2 + 2 c1 x + c2 and r'' = 6 c0 x + 2 c1, the cross product is the quadratic
     N = -6 (c0 x c1) x^2 + 6 (c2 x c0) x + 2 (c2 x c1): |N|^2 and |r'|^2 are quartics, bounded on each
-    part by their Bernstein coefficients. Returns (curvature bound, speed bound from below); the
-    curvature bound is inf where the speed bound is 0."""
+    part by their Bernstein coefficients. A part whose speed stays below ``min_speed`` counts 0; on a
+    part that is slower than it only in places, the curvature where the speed reaches it is at most
+    max |N| / min_speed^3 (a piece from rest is not skipped for its slow start: an outside sweep found a
+    KTO piece from hover turning at 1018 m against 1500 m at 7.5 % of v_max, left unchecked). Returns
+    (curvature bound, speed bound from below); the curvature bound is inf where the speed bound is 0
+    (and ``min_speed`` is 0)."""
     c0, c1, c2 = coefficients[0], coefficients[1], coefficients[2]
     A = -6.0 * np.cross(c0, c1)
     B = 6.0 * np.cross(c2, c0)
@@ -227,11 +231,14 @@ def curvature_bound(coefficients, h, pieces: int = 1, min_speed: float = 0.0):
     d = (np.asarray(h, dtype=float) / pieces)[:, None]
     x0 = d * np.arange(pieces)[None, :]
     _, n_hi = _quartic_range(qn, x0, d)
-    v_lo, _ = _quartic_range(qv, x0, d)
+    v_lo, v_hi = _quartic_range(qv, x0, d)  # of the speed squared
     v_lo = np.maximum(v_lo, 0.0)
+    floor2 = min_speed * min_speed
     with np.errstate(divide="ignore", invalid="ignore"):
-        kap = np.where(v_lo > 0.0, np.sqrt(np.maximum(n_hi, 0.0)) / v_lo ** 1.5, np.inf)
-    kap = np.where(v_lo >= min_speed * min_speed, kap, 0.0) if min_speed > 0.0 else kap
+        den = np.maximum(v_lo, floor2)
+        kap = np.where(den > 0.0, np.sqrt(np.maximum(n_hi, 0.0)) / den ** 1.5, np.inf)
+    if min_speed > 0.0:
+        kap = np.where(v_hi >= floor2, kap, 0.0)
     return kap.max(axis=1) * (1.0 + 1e-9), np.sqrt(v_lo.min(axis=1))
 
 
@@ -336,14 +343,16 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curvature_to
             failures.append((f"infeasible_{word}", f"{word} rate of the flown curve: {value[k]:.2f} m/s > {rate:g} "
                                                    f"m/s between {_fmt(p[k])} and {_fmt(p[k + 1])}, t = {t[k]:.1f} s"))
     # curvature of the flown curve, where it moves (at rest, as at a start from hover, a turn radius means
-    # nothing and the curvature of a cubic from rest is unbounded): per piece, then per sixteenth of a piece
+    # nothing and the curvature of a cubic from rest is unbounded): per piece, then per 16th and 256th of a piece
     # where the whole piece's bound is not enough
     limit = (1.0 + curvature_tol) / lim.min_turn_radius_m
     v_min = _CURVATURE_MIN_SPEED * lim.v_max_mps
     kb, _ = curvature_bound(cb["coefficients"], h, min_speed=v_min)
-    again = np.flatnonzero(kb > limit)
-    if again.size:
-        kb[again], _ = curvature_bound(cb["coefficients"][:, again], h[again], pieces=16, min_speed=v_min)
+    for parts in (16, 256):  # finer parts only where the coarser bound is not enough
+        again = np.flatnonzero(kb > limit)
+        if not again.size:
+            break
+        kb[again], _ = curvature_bound(cb["coefficients"][:, again], h[again], pieces=parts, min_speed=v_min)
     info["max_curvature_bound_per_m"] = float(kb.max(initial=0.0))
     if kb.size and kb.max() > limit:
         k = int(np.argmax(kb))
