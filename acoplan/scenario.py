@@ -983,18 +983,21 @@ class Scenario:
                 msg = f"{list(lonlat)} (lon, lat, alt) is at {[round(float(v), 3) for v in p]} m: {msg}"
             return [msg]
         gap = float(p[2] - self.terrain.height_light(p[0], p[1]))  # (numpy: loading compiles nothing)
+        # the point as it was given: lon/lat/alt with its place in the frame, or x/y/z
+        where = (f"{list(lonlat)} (lon, lat, alt; at {[round(float(v), 3) for v in p]} m in the world)"
+                 if lonlat is not None else f"{list(pt)}")
         if gap < 0:
-            return [f"{list(pt)} is {-gap:.1f} m under the terrain surface (terrain height {p[2] - gap:.1f} m there)"]
+            return [f"{where} is {-gap:.1f} m under the terrain surface (terrain height {p[2] - gap:.1f} m there)"]
         if self._surely_clear(p, gap):
             clr = math.inf
         else:
             clr = float(self.terrain.clearance(p, cap_m=max(2 * self.clearance_m, 1.0))[0])
         if clr < self.clearance_m:
-            return [f"{list(pt)} is {clr:.1f} m from the terrain, closer than mission.clearance_m = "
+            return [f"{where} is {clr:.1f} m from the terrain, closer than mission.clearance_m = "
                     f"{self.clearance_m} by {self.clearance_m - clr:.1f} m"]
         ceiling = self.vehicle.max_agl_m
         if ceiling is not None and gap > ceiling:
-            return [f"{list(pt)} is {gap:.1f} m above the ground, over the ceiling vehicle.max_agl_m = "
+            return [f"{where} is {gap:.1f} m above the ground, over the ceiling vehicle.max_agl_m = "
                     f"{ceiling:g} m by {gap - ceiling:.1f} m (terrain height {p[2] - gap:.1f} m there)"]
         return []
 

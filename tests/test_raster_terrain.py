@@ -877,3 +877,67 @@ def test_a_ceiling_over_land_below_sea_level_warns_that_the_sea_surface_is_its_g
     d["terrain"]["sea_surface"] = False
     d["mission"]["start_m"] = [300.0, 300.0, -400.0]
     assert "flight volume starts at sea level" in refused(d)
+
+
+def test_a_reload_sees_changed_sidecars_and_vrt_sources(tmp_path):
+    """Loading a DEM again in the same process reads it again when any file GDAL reads for it changed, not
+    only the named one (an outside sweep: a VRT's source rewritten with a hill 300 m higher, and an offset
+    added in an .aux.xml, were ignored by a reload, and A* planned through the hill)."""
+    z = _hills()
+    t = from_origin(740000.0, 4050000.0, 30.0, 30.0)
+    src = _write_tif(tmp_path / "src.tif", z, t, "EPSG:32616")
+    vrt = tmp_path / "dem.vrt"
+    vrt.write_text(f"""<VRTDataset rasterXSize="{z.shape[1]}" rasterYSize="{z.shape[0]}">
+  <SRS>EPSG:32616</SRS><GeoTransform>{t.c}, {t.a}, 0, {t.f}, 0, {t.e}</GeoTransform>
+  <VRTRasterBand dataType="Float32" band="1"><SimpleSource>
+    <SourceFilename relativeToVRT="1">src.tif</SourceFilename><SourceBand>1</SourceBand>
+  </SimpleSource></VRTRasterBand></VRTDataset>""")
+    d = _dem_dict(vrt)
+    first = Scenario.from_dict(d, source=str(tmp_path / "s.toml"))
+    assert Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain is first.terrain  # cached
+    _write_tif(src, z + 100.0, t, "EPSG:32616")  # the source re-surveyed, the VRT unchanged
+    again = Scenario.from_dict(d, source=str(tmp_path / "s.toml"))
+    assert again.terrain.posts_z.max() == pytest.approx(first.terrain.posts_z.max() + 100.0, abs=1e-3)
+    # an offset given in a sidecar GDAL reads
+    tif = _write_tif(tmp_path / "plain.tif", z, t, "EPSG:32616")
+    d = _dem_dict(tif)
+    before = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
+    Path(str(tif) + ".aux.xml").write_text('<PAMDataset><PAMRasterBand band="1"><Offset>100</Offset><Scale>1</Scale>'
+                                          '</PAMRasterBand></PAMDataset>')
+    after = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
+    assert after == pytest.approx(before + 100.0, abs=1e-3)
+
+
+def test_a_frame_not_true_to_scale_is_refused(tmp_path):
+    """terrain.crs as the world's frame must have ground metres over the window: Web Mercator at 60 N (a frame
+    metre is half a ground metre) is refused naming the key and the scale (an outside sweep: a path certified
+    30 m from the terrain passed 17 m from it); the raster's UTM zone is accepted; a raster without a CRS
+    described by terrain.crs = Web Mercator is planned in its UTM zone instead."""
+    from pyproj import Transformer
+
+    x0, y0 = Transformer.from_crs("EPSG:4326", "EPSG:32633", always_xy=True).transform(15.0, 60.0)
+    path = _write_tif(tmp_path / "utm33.tif", _hills(), from_origin(x0, y0, 30.0, 30.0), "EPSG:32633")
+    msg = refused(_dem_dict(path, crs="EPSG:3857"))
+    assert "terrain.crs:" in msg and "Mercator" in msg and "ground metres" in msg
+    assert "scale there is 1.99" in msg or "scale there is 2.0" in msg  # 1 / cos(60 deg)
+    assert "terrain.crs:" in refused(_dem_dict(path, crs="EPSG:3035"))  # equal-area: not conformal
+    sc = Scenario.from_dict(_dem_dict(path, crs="EPSG:32633"), source=str(tmp_path / "s.toml"))
+    assert sc.geo.crs == "EPSG:32633"
+    mx, my = Transformer.from_crs("EPSG:4326", "EPSG:3857", always_xy=True).transform(15.0, 60.0)
+    bare = _write_tif(tmp_path / "nocrs.tif", _hills(), from_origin(mx, my, 60.0, 60.0), None)
+    sc = Scenario.from_dict(_dem_dict(bare, crs="EPSG:3857"), source=str(tmp_path / "s.toml"))
+    assert sc.geo.crs.startswith("EPSG:326") and "UTM" in sc.terrain.info["frame_crs"]
+    # 60 m Mercator pixels are 30 m on the ground there: the world is ~30 m x 99 posts wide, not 60 m x 99
+    assert 0.9 * 99 * 30 < sc.world.size_m[0] <= 1.001 * 99 * 30
+
+
+def test_a_window_with_no_place_on_earth_or_far_away_is_refused_by_key(tmp_path):
+    """An outside sweep: 1e7 m pixels put the window's centre outside UTM's domain (a bare ValueError from
+    deep inside), and a lon/lat window on another continent was called 'empty'."""
+    z = _hills(20, 20)
+    huge = _write_tif(tmp_path / "huge.tif", z, from_origin(0.0, 0.0, 1e7, 1e7), "EPSG:32633")
+    msg = refused(_dem_dict(huge))
+    assert "terrain.dem:" in msg and "no longitude and latitude" in msg
+    tif = _write_tif(tmp_path / "norway.tif", z, from_origin(500000.0, 6650000.0, 30.0, 30.0), "EPSG:32633")
+    msg = refused(_dem_dict(tif, bounds_lonlat=[-84.3, 36.5, -84.2, 36.6]))
+    assert "terrain.bounds_lonlat:" in msg and "inside the raster" in msg

@@ -1438,11 +1438,12 @@ def read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         raise DemError(("terrain.dem", f"{path} is not a regular file"))
     if not os.access(path, os.R_OK):
         raise DemError(("terrain.dem", f"cannot read {path}: permission denied"))
-    key = (spec, info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns)
-    hit = _DEM_CACHE.get(key)
+    key = _sources_key(spec, path)
+    hit = _DEM_CACHE.get(key) if key is not None else None
     if hit is None:
         hit = _read_dem(spec, cell_m, top_m, max_nodes)
-        _DEM_CACHE[key] = hit
+        if key is not None:
+            _DEM_CACHE[key] = hit
         while len(_DEM_CACHE) > 4:
             _DEM_CACHE.popitem(last=False)
     else:
@@ -1452,6 +1453,30 @@ def read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
 
 
 _DEM_CACHE: "collections.OrderedDict" = collections.OrderedDict()
+
+
+def _sources_key(spec, path):
+    """The cache key of a DEM: the spec and the identity and stamp of every file GDAL reads for it (the
+    raster, and its .aux.xml, .prj, world file or a VRT's sources: an outside sweep rewrote a VRT's
+    source and added an offset in an .aux.xml, and a process kept planning on the old posts); None
+    when the file list cannot be had (the read then says why)."""
+    import os
+    import warnings
+
+    import rasterio
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with rasterio.open(path) as ds:
+                files = sorted(set(ds.files) | {str(path)})
+        stamps = []
+        for f in files:
+            info = os.stat(f)
+            stamps.append((f, info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns))
+    except Exception:  # not a raster GDAL reads, a source gone: not cached
+        return None
+    return (spec, tuple(stamps))
 
 
 def _check_nodes(size_xy, cell_m, top_m, max_nodes) -> None:
@@ -1574,6 +1599,10 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
                                                      f"{str(exc)[:200]}")) from None
         wx0, wy0, wx1, wy1 = win_src
         if not (wx0 < wx1 and wy0 < wy1):
+            if win_key == "terrain.bounds_lonlat":  # (the lon/lat box itself is checked in order by the loader)
+                raise DemError((win_key, f"the window holds no rectangle in the raster's CRS ({src.name}): is it "
+                                         f"inside the raster? The raster's pixels span [{pixel_hull[0]:.10g}, "
+                                         f"{pixel_hull[1]:.10g}, {pixel_hull[2]:.10g}, {pixel_hull[3]:.10g}] there"))
             raise DemError((win_key, "the window is empty (it must be [west, south, east, north] with west < east "
                                      "and south < north)"))
         tol = 1e-9 * max(1.0, *(abs(v) for v in pixel_hull))
@@ -1591,7 +1620,25 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         # the frame the world is planned in
         cx_, cy_ = 0.5 * (wx0 + wx1), 0.5 * (wy0 + wy1)
         lon_c, lat_c = (float(v) for v in to_ll.transform(cx_, cy_))
-        if user is not None:
+        if not (math.isfinite(lon_c) and math.isfinite(lat_c)):
+            raise DemError(("terrain.dem", f"{path}: the window's centre ({cx_:.10g}, {cy_:.10g}) in its CRS "
+                                           f"({src.name}) has no longitude and latitude (outside the CRS's domain: "
+                                           f"a wrong CRS or pixel size?)"))
+        if user is not None and not no_crs:
+            # the frame the user chose: its metres must be ground metres over the window (an outside sweep
+            # planned in Web Mercator at 60 N, where a frame metre is half a ground metre: a path certified
+            # 30 m from the terrain passed 17 m from it)
+            d = _frame_distortion(user, to_ll, (wx0, wy0, wx1, wy1))
+            if d is None or not d[0] or max(abs(d[1] - 1.0), abs(d[2] - 1.0)) > MAX_SCALE_ERROR:
+                what = ("pyproj cannot compute its scale there" if d is None else
+                        "it is not conformal there (its scale depends on the direction)" if not d[0] else
+                        f"its scale there is {d[1]:.5g}" if d[2] - d[1] < 5e-6 else
+                        f"its scale there is {d[1]:.5g} to {d[2]:.5g}")
+                raise DemError(("terrain.crs", f"{user.name} cannot be the world's frame over this window: {what}, "
+                                               f"and a frame's metres must be ground metres (scale within "
+                                               f"{MAX_SCALE_ERROR:.1%} of 1) for clearances and lengths to hold; "
+                                               f"leave terrain.crs out (the window's UTM zone is used) or give a "
+                                               f"conformal CRS true to scale there"))
             dst = user
             why = "terrain.crs"
         elif _planar_enough(src, to_ll, (wx0, wy0, wx1, wy1)):
@@ -1656,15 +1703,14 @@ def _unapply(tf, x, y):
     return (tf.e * dx - tf.b * dy) / det, (-tf.d * dx + tf.a * dy) / det
 
 
-def _planar_enough(src, to_ll, win) -> bool:
-    """Is the projected CRS ``src`` in metres, conformal and of scale within MAX_SCALE_ERROR of 1 over
-    the window (checked at its corners and centre)?"""
-    if metric_crs_problem(src):
-        return False
+def _frame_distortion(crs, to_ll, win):
+    """(conformal?, least scale, largest scale) of the projected CRS ``crs`` over the window ``win`` (given
+    in the CRS ``to_ll`` transforms to longitude/latitude), at its corners and centre; None if pyproj
+    cannot tell."""
     try:
         from pyproj import Proj
 
-        proj = Proj(src)
+        proj = Proj(crs)
         xs = [win[0], win[2], win[0], win[2], 0.5 * (win[0] + win[2])]
         ys = [win[1], win[1], win[3], win[3], 0.5 * (win[1] + win[3])]
         lon, lat = to_ll.transform(xs, ys, errcheck=True)
@@ -1672,10 +1718,20 @@ def _planar_enough(src, to_ll, win) -> bool:
         scales = np.concatenate([np.atleast_1d(f.meridional_scale), np.atleast_1d(f.parallel_scale)])
         # pyproj's angular distortion is in degrees and, for transverse Mercator, numerical noise of ~1.5e-6
         # (UTM, ETRS89 / UTM): 1e-4 deg (2e-6 rad, 2 cm over 10 km) tells conformal from not
-        conformal = np.all(np.abs(np.atleast_1d(f.angular_distortion)) < 1e-4)
-        return bool(conformal and np.all(np.abs(scales - 1.0) <= MAX_SCALE_ERROR))
+        conformal = bool(np.all(np.abs(np.atleast_1d(f.angular_distortion)) < 1e-4))
+        lo, hi = float(np.min(scales)), float(np.max(scales))
+        return (conformal, lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
     except Exception:
+        return None
+
+
+def _planar_enough(src, to_ll, win) -> bool:
+    """Is the projected CRS ``src`` in metres, conformal and of scale within MAX_SCALE_ERROR of 1 over
+    the window (checked at its corners and centre)?"""
+    if metric_crs_problem(src):
         return False
+    d = _frame_distortion(src, to_ll, win)
+    return d is not None and d[0] and max(abs(d[1] - 1.0), abs(d[2] - 1.0)) <= MAX_SCALE_ERROR
 
 
 def _posts_problem(nx: int, ny: int, spacing: float, key: str) -> DemError | None:
