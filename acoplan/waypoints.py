@@ -48,7 +48,8 @@ R tan(Δψ / 2) before the waypoint. So the acceptance radius of a waypoint is
 
     acceptance = clip(R tan(Δψ / 2), min_acceptance_m, max_acceptance)
 
-with R the vehicle's ``min_turn_radius_m``, ``min_acceptance_m`` (default: the tolerance)
+with R the tightest turn at the legs' cruise speed v_max (the larger of the vehicle's
+``min_turn_radius_m`` and v_max^2 / a_max), ``min_acceptance_m`` (default: the tolerance)
 a floor so that a nearly straight waypoint does not have to be hit within centimetres,
 and ``max_acceptance`` half the shorter adjacent leg (two turns must not overlap). The
 first and last waypoints have no turn (Δψ = 0: the floor). A turn flown on that arc
@@ -151,9 +152,12 @@ class Waypoints:
                    max_sink_mps: float | None = None) -> np.ndarray:
         """(M-1,) the speed to fly each leg at: ``cruise_mps``, or less where the leg would climb
         faster than ``max_climb_mps`` or sink faster than ``max_sink_mps`` at it (rounded down to
-        0.1 m/s, so the limits hold as written)."""
+        0.1 m/s, so the limits hold as written). The speed is taken as the speed over the ground
+        (horizontal), as DO_CHANGE_SPEED's ground speed is flown by ArduPilot and PX4: the limits then
+        hold whether an autopilot reads it so or as the speed along the leg (an outside sweep: the
+        3D length let a slowed leg sink at 3.06 m/s against 3 m/s when flown at that ground speed)."""
         d = np.diff(self.positions_m, axis=0)
-        length = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        length = np.maximum(np.linalg.norm(d[:, :2], axis=1), 1e-12)
         v = np.full(len(d), float(cruise_mps))
         with np.errstate(divide="ignore"):
             if max_climb_mps is not None:
@@ -168,6 +172,13 @@ class Waypoints:
         return (f"{self.count} waypoints, max deviation {self.max_deviation_m:.2f} m "
                 f"(tolerance {self.tolerance_m:g} m), min clearance {self.check.min_clearance_m:.1f} m, "
                 f"{'certified' if self.certified else 'NOT certified'}")
+
+
+def cruise_turn_radius(vehicle) -> float:
+    """The tightest turn radius at the cruise speed the legs are written with (v_max): the vehicle's
+    minimum turn radius, or v_max^2 / a_max when its acceleration cannot turn tighter at that speed."""
+    v, a = float(vehicle.v_max_mps), float(vehicle.a_max_mps2)
+    return max(float(vehicle.min_turn_radius_m), v * v / a if a > 0.0 else math.inf)
 
 
 def _positive(value, name: str) -> float:
@@ -337,7 +348,10 @@ def reduce_waypoints(scenario, track, *, tolerance_m: float = 10.0, turn_radius_
     tolerance_m : float > 0
         Largest distance of the track's samples from the leg that replaces them.
     turn_radius_m : float > 0, optional
-        R of the acceptance radii (default: the scenario's ``vehicle.min_turn_radius_m``).
+        R of the acceptance radii (default: the tightest turn the vehicle flies at the legs' cruise
+        speed: the larger of ``vehicle.min_turn_radius_m`` and ``v_max^2 / a_max``; an outside sweep
+        found turns computed at 50 m for legs written at 60 m/s with a_max 0.2 m/s^2, which turn at
+        no less than 18 km).
     min_acceptance_m : float > 0, optional
         Floor of the acceptance radii (default: ``tolerance_m``).
     max_candidates : int in [2, 2000]
@@ -354,7 +368,7 @@ def reduce_waypoints(scenario, track, *, tolerance_m: float = 10.0, turn_radius_
 
     t0 = time.perf_counter()
     tol = _positive(tolerance_m, "tolerance_m")
-    R = _positive(turn_radius_m if turn_radius_m is not None else float(scenario.vehicle.min_turn_radius_m),
+    R = _positive(turn_radius_m if turn_radius_m is not None else cruise_turn_radius(scenario.vehicle),
                   "turn_radius_m")
     floor = _positive(min_acceptance_m if min_acceptance_m is not None else tol, "min_acceptance_m")
     if isinstance(max_candidates, (bool, np.bool_)) or not isinstance(max_candidates, (int, np.integer)) \
@@ -470,7 +484,7 @@ def waypoints_from_points(scenario, points_m, *, turn_radius_m: float | None = N
     W = _as_path(points_m, "points_m")
     if len(W) < 2:
         raise ValueError(f"points_m must have at least two waypoints, got {len(W)}")
-    R = _positive(turn_radius_m if turn_radius_m is not None else float(scenario.vehicle.min_turn_radius_m),
+    R = _positive(turn_radius_m if turn_radius_m is not None else cruise_turn_radius(scenario.vehicle),
                   "turn_radius_m")
     floor = _positive(min_acceptance_m, "min_acceptance_m")
     model = model or scenario_model(scenario)

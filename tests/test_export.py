@@ -7,6 +7,7 @@ terrain's heights, exact point-segment distances, a brute-force fewest-waypoint 
 
 from __future__ import annotations
 
+import dataclasses
 import csv
 import json
 import math
@@ -399,6 +400,9 @@ def test_legs_that_would_climb_or_sink_too_fast_are_slowed(tmp_path, ridge_track
     d = np.diff(wp.positions_m, axis=0)
     rate = np.array(legs) * d[:, 2] / np.linalg.norm(d, axis=1)
     assert rate.max() <= 3.0 + 1e-9 and rate.min() >= -2.0 - 1e-9
+    # and read as the speed over the ground, as ArduPilot and PX4 fly DO_CHANGE_SPEED's ground speed
+    rate = np.array(legs) * d[:, 2] / np.linalg.norm(d[:, :2], axis=1)
+    assert rate.max() <= 3.0 + 1e-9 and rate.min() >= -2.0 - 1e-9
     assert max(legs) == 20.0 and min(legs) < 20.0  # only the steep legs were slowed
     assert sum(it["command"] == 178 for it in items) > 1
     # the .plan and the .waypoints carry the same items
@@ -445,3 +449,17 @@ def test_geojson_across_the_antimeridian_is_cut_and_boxed_as_rfc_7946_says():
     plain = export.to_geojson(sc, path[:5])
     assert plain["features"][0]["geometry"]["type"] == "LineString"
     assert plain["bbox"][0] <= plain["bbox"][3]
+
+
+def test_the_turn_radius_is_the_tightest_the_vehicle_flies_at_cruise_speed(ridge_track):
+    """Legs written at v_max turn at no less than v_max^2 / a_max (an outside sweep: turns computed at 50 m
+    for legs at 60 m/s with a_max 0.2 m/s^2, which turn at 18 km)."""
+    from acoplan.waypoints import cruise_turn_radius
+
+    sc = _two_peaks()
+    v = sc.vehicle
+    assert cruise_turn_radius(v) == max(v.min_turn_radius_m, v.v_max_mps ** 2 / v.a_max_mps2)
+    slow = dataclasses.replace(v, a_max_mps2=0.5)
+    assert cruise_turn_radius(slow) == pytest.approx(v.v_max_mps ** 2 / 0.5)
+    wp = reduce_waypoints(sc.replace(vehicle=slow), ridge_track, tolerance_m=10.0)
+    assert wp.turn_radius_m == pytest.approx(v.v_max_mps ** 2 / 0.5)

@@ -148,3 +148,20 @@ def test_a_file_that_cannot_be_written_is_status_2(small_files, tmp_path, capsys
     assert main([str(small_files / "small_geo.toml"), "--out", str(out), "--no-view"]) == 2
     err = capsys.readouterr().err
     assert "cannot write" in err and "path.csv" in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_earlier_runs_files_are_removed_and_coinciding_ends_fail(small_files, tmp_path, capsys):
+    """A run into a folder that holds another run's mission removes those files first (an outside sweep:
+    a failed run's folder kept the .plan of the run before beside its own summary); start == goal is no
+    mission (it was a traceback)."""
+    out = tmp_path / "m"
+    assert main([str(small_files / "small_geo.toml"), "--out", str(out), "--no-view"]) == 0
+    text = capsys.readouterr().out
+    assert (out / "mission.plan").is_file() and "turns:" in text
+    same = SMALL.replace("goal_m = [2800.0, 1000.0, 120.0]", "goal_m = [200.0, 1000.0, 120.0]")
+    assert same != SMALL
+    (tmp_path / "same.toml").write_text(same + GEO)
+    assert main([str(tmp_path / "same.toml"), "--out", str(out), "--no-view"]) == 1
+    text = capsys.readouterr().out
+    assert "FAILED: start and goal coincide" in text and "removed an earlier run's files" in text
+    assert not (out / "mission.plan").exists() and not (out / "trajectory.csv").exists()

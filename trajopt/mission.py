@@ -100,6 +100,7 @@ class MissionRun:
         self.ok = False
         self.why = ""
         self.times: dict[str, float] = {}
+        self.turns_covered: tuple[bool, str] | None = None
 
 
 def _load(scenario_arg: str):
@@ -111,14 +112,33 @@ def _load(scenario_arg: str):
         raise BadInput(_one_line(exc)) from None
 
 
-def _out_dir(path: Path) -> Path:
+#: every file the command may write into --out; an earlier run's are removed first, so that a folder never
+#: holds a mission of another run beside this run's summary (an outside sweep found a failed run's folder
+#: still holding the .plan of the run before it)
+OUTPUT_FILES = ("path.csv", "path.json", "trajectory.csv", "trajectory.json", "mission.geojson", "mission.kml",
+                "mission.plan", "mission.waypoints", "scene.html", "altitude.png", "clearance.png", "speed.png",
+                "summary.txt")
+
+
+def _out_dir(path: Path) -> tuple[Path, list[str]]:
+    """The output folder, made if needed, and the names of an earlier run's files removed from it."""
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"--out {path}: cannot create the output folder: {exc.strerror or exc}") from None
     if not path.is_dir():
         raise BadInput(f"--out {path}: not a folder")
-    return path
+    removed = []
+    for name in OUTPUT_FILES:
+        f = path / name
+        if f.is_file() or f.is_symlink():
+            try:
+                f.unlink()
+            except OSError as exc:
+                raise BadInput(f"--out {path}: cannot remove the earlier run's {name}: {exc.strerror or exc}") \
+                    from None
+            removed.append(name)
+    return path, removed
 
 
 def _save(fig, path: Path) -> None:
@@ -148,7 +168,9 @@ def run_mission(scenario_arg: str, out: Path, *, planner: str = "astar", seed: i
         raise BadInput(_one_line(exc)) from None
     if not (isinstance(tolerance_m, (int, float)) and math.isfinite(tolerance_m) and tolerance_m > 0):
         raise BadInput(f"--tolerance-m must be a positive number, got {tolerance_m!r}")
-    out = _out_dir(Path(out))
+    out, removed = _out_dir(Path(out))
+    if removed:
+        run.notes.append(f"removed an earlier run's files from {out}: {', '.join(removed)}")
     limits = Limits.from_scenario(sc)
 
     t = time.perf_counter()
@@ -158,6 +180,9 @@ def run_mission(scenario_arg: str, out: Path, *, planner: str = "astar", seed: i
     raw = np.asarray(res.path, dtype=float).reshape(-1, 3)
     if res.status != "success" or len(raw) < 2:
         run.why = f"the planner {planner} found no path ({res.status}: {res.message})"
+        return run
+    if float(np.linalg.norm(np.diff(raw, axis=0), axis=1).max()) <= 1e-9:
+        run.why = "start and goal coincide: a mission needs a distance to fly"
         return run
     run.files["path.csv"] = export.write_csv(out / "path.csv", sc, raw, limits=limits)
 
@@ -199,7 +224,38 @@ def run_mission(scenario_arg: str, out: Path, *, planner: str = "astar", seed: i
         run.why = f"no certified waypoints: {wp.message}"
     else:
         run.ok = True
+        run.turns_covered = turns_covered(sc, wp)
     return run
+
+
+def turns_covered(sc, wp) -> tuple[bool, str]:
+    """Do the legs certify the turns' offsets too? A turn within d of the legs keeps the clearance when
+    the legs are certified with the clearance + d, and stays under the ceiling when they are certified
+    under the ceiling lowered by d sqrt(1 + G^2), G the terrain's slope bound (the ground under the turn
+    is at most d G lower). Returns (covered, what to say)."""
+    from acoplan import check_path
+    from acoplan.collision import scenario_model
+
+    d = float(wp.max_turn_offset_m)
+    P = np.asarray(wp.positions_m, dtype=float)
+    if d <= 0.0 or len(P) < 3:
+        return True, "no turn leaves the legs"
+    short = []
+    c = float(sc.clearance_m)
+    if not check_path(sc, P, model=scenario_model(sc, clearance_m=c + d)).collision_free:
+        short.append(f"the legs are not certified with {d:.2f} m more clearance (they pass "
+                     f"{float(wp.check.min_clearance_m) - c:.2f} m clearer than required at their closest)")
+    ceiling = getattr(sc.vehicle, "max_agl_m", None)
+    if ceiling is not None:
+        g = float(sc.terrain.slope_bound())
+        need = d * math.sqrt(1.0 + g * g)
+        low = float(ceiling) - need
+        if low < 0.0 or not bool(scenario_model(sc).with_ceiling(low).segments_under_ceiling(P[:-1], P[1:]).all()):
+            short.append(f"the legs are not certified under the ceiling lowered by {need:.2f} m")
+    if not short:
+        return True, f"certified too (the legs with {d:.2f} m more clearance" + \
+            (" and under the ceiling lowered to match)" if ceiling is not None else ")")
+    return False, "NOT covered: " + "; ".join(short) + " (a smaller --tolerance-m gives smaller acceptance radii)"
 
 
 def _views(run, sc, out, planner, raw, traj, limits, mission) -> None:
@@ -255,8 +311,9 @@ def summary(run: MissionRun) -> list[str]:
                      f"{wp.tolerance_m:g} m), {'certified' if wp.certified else 'NOT certified'}, "
                      f"min clearance {wp.check.min_clearance_m:.1f} m")
         lines.append(f"    turns at the waypoints may leave the legs by up to {wp.max_turn_offset_m:.2f} m (flown at "
-                     f"the {wp.turn_radius_m:g} m turn radius from the acceptance radii written; the legs are "
-                     f"certified, the turns are not)")
+                     f"the {wp.turn_radius_m:g} m turn radius from the acceptance radii written)")
+        if run.turns_covered is not None:
+            lines.append(f"    turns: {run.turns_covered[1]}")
         v = sc.vehicle
         speeds = wp.leg_speeds(v.v_max_mps, getattr(v, "max_climb_mps", None), getattr(v, "max_sink_mps", None))
         slow = speeds < v.v_max_mps
@@ -268,7 +325,9 @@ def summary(run: MissionRun) -> list[str]:
     if run.files:
         out = Path(next(iter(run.files.values()))).parent
         lines.append(f"  wrote to {out}: {', '.join(run.files)}")
-    lines.append("  result: " + ("mission ready" if run.ok else f"FAILED: {run.why}"))
+    ready = "mission ready" if run.turns_covered is None or run.turns_covered[0] else \
+        "mission ready, but its turns are not covered by the legs' margins (see turns above)"
+    lines.append("  result: " + (ready if run.ok else f"FAILED: {run.why}"))
     return lines
 
 
