@@ -263,6 +263,13 @@ def _int_digits(x: int) -> int:
     return max(1, int(abs(x).bit_length() * 0.30102999566398) + 1)
 
 
+def _metres(x: float) -> str:
+    """A distance for a message: 0.1 m steps, with the digits that tell a shortfall below 5 cm from none
+    (a start at the clearance but for rounding said 'closer ... by 0.0 m')."""
+    x = float(x)
+    return f"{x:.1f}" if abs(x) >= 0.05 or x == 0.0 else f"{x:.2g}"
+
+
 def _show(val: Any) -> str:
     """A short repr of any value; never raises, never huge."""
     try:
@@ -993,12 +1000,12 @@ class Scenario:
         else:
             clr = float(self.terrain.clearance(p, cap_m=max(2 * self.clearance_m, 1.0))[0])
         if clr < self.clearance_m:
-            return [f"{where} is {clr:.1f} m from the terrain, closer than mission.clearance_m = "
-                    f"{self.clearance_m} by {self.clearance_m - clr:.1f} m"]
+            return [f"{where} is {_metres(clr)} m from the terrain, closer than mission.clearance_m = "
+                    f"{self.clearance_m} by {_metres(self.clearance_m - clr)} m"]
         ceiling = self.vehicle.max_agl_m
         if ceiling is not None and gap > ceiling:
-            return [f"{where} is {gap:.1f} m above the ground, over the ceiling vehicle.max_agl_m = "
-                    f"{ceiling:g} m by {gap - ceiling:.1f} m (terrain height {p[2] - gap:.1f} m there)"]
+            return [f"{where} is {_metres(gap)} m above the ground, over the ceiling vehicle.max_agl_m = "
+                    f"{ceiling:g} m by {_metres(gap - ceiling)} m (terrain height {p[2] - gap:.1f} m there)"]
         return []
 
     def _surely_clear(self, p, gap: float) -> bool:

@@ -320,3 +320,10 @@ def test_bundled_scenarios_load_to_the_file_values(name):
     assert Scenario.from_dict(copy.deepcopy(sc.to_dict()), source=sc.source) == sc
     assert sc.with_cell(50.0).world.cell_m == (50.0, 50.0, 50.0)
     assert sc.replace(clearance_m=40.0).clearance_m == 40.0
+
+
+def test_a_shortfall_below_5_cm_is_printed_with_its_digits():
+    """A start a hair closer than the clearance (rounding) said 'closer ... by 0.0 m' (outside sweeps)."""
+    from acoplan.scenario import _metres
+
+    assert _metres(0.26) == "0.3" and _metres(3e-10) == "3e-10" and _metres(0.0) == "0.0" and _metres(-0.01) == "-0.01"

@@ -77,7 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m trajopt.mission",
                                 description="Plan, refine and export a UAV mission over a scenario's terrain.")
     p.add_argument("scenario", help="a scenario file (.toml) or a bundled scenario's name (e.g. jacksboro)")
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if missing)")
+    p.add_argument("--out", required=True, help="output folder (created if missing)")
     p.add_argument("--planner", default="astar", help="planner name (default astar; see acoplan.planners())")
     p.add_argument("--seed", type=_seed, default=0, help="planner seed (default 0; an integer >= 0)")
     p.add_argument("--tolerance-m", type=_positive, default=10.0,
@@ -168,6 +168,8 @@ def run_mission(scenario_arg: str, out: Path, *, planner: str = "astar", seed: i
         raise BadInput(_one_line(exc)) from None
     if not (isinstance(tolerance_m, (int, float)) and math.isfinite(tolerance_m) and tolerance_m > 0):
         raise BadInput(f"--tolerance-m must be a positive number, got {tolerance_m!r}")
+    if not str(out).strip():  # (Path("") is the current folder)
+        raise BadInput("--out: an empty path (give the folder to write into, e.g. --out results/mission)")
     out, removed = _out_dir(Path(out))
     if removed:
         run.notes.append(f"removed an earlier run's files from {out}: {', '.join(removed)}")
