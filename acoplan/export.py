@@ -427,7 +427,7 @@ def to_geojson(scenario, source=None, waypoints=None) -> dict:
         for k, (c, r) in enumerate(zip(_lonlatalt(frame, wp.positions_m), wp.acceptance_radius_m)):
             feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": c},
                           "properties": dict(common, kind="waypoint", index=k, alt_amsl_m=c[2],
-                                             acceptance_radius_m=round(float(r), 3))})
+                                             acceptance_radius_m=_radius(r))})
     pts = []
     for f in feats:
         g = f["geometry"]
@@ -564,7 +564,7 @@ def mission_items(scenario, waypoints, *, cruise_speed_mps: float | None = None)
         # NAV_WAYPOINT: param1 hold 0 s, param2 acceptance radius, param3 pass radius 0 (through the
         # waypoint), param4 yaw NaN (the autopilot's own heading)
         items.append(dict(frame=MAV_FRAME_GLOBAL, command=MAV_CMD_NAV_WAYPOINT,
-                          params=[0.0, round(float(r), 3), 0.0, float("nan")],
+                          params=[0.0, _radius(r), 0.0, float("nan")],
                           lat_deg=round(float(lat), _DEG_DECIMALS), lon_deg=round(float(lon), _DEG_DECIMALS),
                           alt_m=round(float(alt), _M_DECIMALS), autocontinue=1))
         if 0 < k < len(legs) and round(float(legs[k]), 3) != current:
@@ -573,6 +573,12 @@ def mission_items(scenario, waypoints, *, cruise_speed_mps: float | None = None)
     for seq, it in enumerate(items):
         it["seq"] = seq
     return items
+
+
+def _radius(r) -> float:
+    """An acceptance radius as written: mm, and at least 1 mm (MAVLink reads 0 as "the autopilot's default
+    radius", metres; an outside sweep found radii under 0.5 mm written as 0)."""
+    return max(round(float(r), 3), 0.001)
 
 
 def to_qgc_plan(scenario, waypoints, *, cruise_speed_mps: float | None = None, firmware: str = "px4",

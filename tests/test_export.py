@@ -463,3 +463,14 @@ def test_the_turn_radius_is_the_tightest_the_vehicle_flies_at_cruise_speed(ridge
     assert cruise_turn_radius(slow) == pytest.approx(v.v_max_mps ** 2 / 0.5)
     wp = reduce_waypoints(sc.replace(vehicle=slow), ridge_track, tolerance_m=10.0)
     assert wp.turn_radius_m == pytest.approx(v.v_max_mps ** 2 / 0.5)
+
+
+def test_an_acceptance_radius_is_never_written_as_0(sc):
+    """MAVLink reads an acceptance radius of 0 as the autopilot's default: a radius under 0.5 mm (a tiny
+    tolerance) is written as 1 mm, not rounded to 0 (an outside sweep)."""
+    pts = [[100.0, 100.0, 700.0], [1000.0, 150.0, 700.0], [1900.0, 300.0, 700.0]]  # above both hills
+    wp = waypoints_from_points(sc, pts, turn_radius_m=200.0, min_acceptance_m=1e-4)  # the ends get the floor
+    assert wp.certified, wp.message
+    assert wp.acceptance_radius_m.min() < 5e-4
+    radii = [it["params"][1] for it in export.mission_items(sc, wp) if it["command"] == 16]
+    assert min(radii) == 0.001
