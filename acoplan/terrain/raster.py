@@ -1705,15 +1705,15 @@ def _unapply(tf, x, y):
 
 def _frame_distortion(crs, to_ll, win):
     """(conformal?, least scale, largest scale) of the projected CRS ``crs`` over the window ``win`` (given
-    in the CRS ``to_ll`` transforms to longitude/latitude), at its corners and centre; None if pyproj
+    in the CRS ``to_ll`` transforms to longitude/latitude), on a 9 x 9 lattice over it; None if pyproj
     cannot tell."""
     try:
         from pyproj import Proj
 
         proj = Proj(crs)
-        xs = [win[0], win[2], win[0], win[2], 0.5 * (win[0] + win[2])]
-        ys = [win[1], win[1], win[3], win[3], 0.5 * (win[1] + win[3])]
-        lon, lat = to_ll.transform(xs, ys, errcheck=True)
+        # a 9 x 9 lattice over the window, edges included: a conic's scale peaks mid-edge, not at a corner
+        gx, gy = np.meshgrid(np.linspace(win[0], win[2], 9), np.linspace(win[1], win[3], 9))
+        lon, lat = to_ll.transform(gx.ravel(), gy.ravel(), errcheck=True)
         f = proj.get_factors(lon, lat, errcheck=True)
         scales = np.concatenate([np.atleast_1d(f.meridional_scale), np.atleast_1d(f.parallel_scale)])
         # pyproj's angular distortion is in degrees and, for transverse Mercator, numerical noise of ~1.5e-6
@@ -1727,7 +1727,7 @@ def _frame_distortion(crs, to_ll, win):
 
 def _planar_enough(src, to_ll, win) -> bool:
     """Is the projected CRS ``src`` in metres, conformal and of scale within MAX_SCALE_ERROR of 1 over
-    the window (checked at its corners and centre)?"""
+    the window (checked on a 9 x 9 lattice over it)?"""
     if metric_crs_problem(src):
         return False
     d = _frame_distortion(src, to_ll, win)
