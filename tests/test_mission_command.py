@@ -101,6 +101,7 @@ def test_a_world_without_a_frame_gets_its_local_files(small_files, tmp_path, cap
     (["{small}", "--planner", "nope"], "unknown planner"),
     (["{small}", "--out", "{file}"], "--out"),
     (["{small}", "--out", ""], "--out: an empty path"),
+    (["{small}", "--planner", "ompl"], "--planner ompl: the 'ompl' planner needs planner_name"),
 ])
 def test_bad_input_is_one_line_and_status_2(small_files, tmp_path, capsys, args, says):
     (tmp_path / "bad.toml").write_text("this is [ not toml")

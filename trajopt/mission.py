@@ -176,7 +176,10 @@ def run_mission(scenario_arg: str, out: Path, *, planner: str = "astar", seed: i
     limits = Limits.from_scenario(sc)
 
     t = time.perf_counter()
-    res = acoplan.plan(sc, planner, seed=seed)
+    try:
+        res = acoplan.plan(sc, planner, seed=seed)
+    except (TypeError, ValueError) as exc:  # a planner that needs options the command cannot give (ompl)
+        raise BadInput(f"--planner {planner}: {_one_line(exc)}") from None
     run.times["plan"] = time.perf_counter() - t
     run.plan = res
     raw = np.asarray(res.path, dtype=float).reshape(-1, 3)
