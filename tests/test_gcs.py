@@ -128,3 +128,18 @@ def test_gcs_passes_leave_the_seed_track_and_match_the_scp_length():
     assert gi["meets_curvature"] and gi["length_m"] <= scp.metrics.length_m
     assert _inside(g.positions_m, g.info["corridor"]).all()
     assert g.metrics.min_clearance_m >= sc.clearance_m
+
+
+def test_a_ceiling_given_in_the_limits_is_the_corridors(simple_sc):
+    """The corridor is certified under the ceiling of the Limits the refinement is given, as the final
+    check decides (an outside sweep: a ceiling in Limits only was left out of the corridor, and GCS
+    returned a curve over it, reported infeasible, where SCP found a feasible one)."""
+    lim = trajopt.Limits.from_scenario(simple_sc).replace(max_agl_m=400.0)
+    assert simple_sc.vehicle.max_agl_m is None
+    seed = acoplan.plan(simple_sc, "astar").path
+    tr = trajopt.refine(simple_sc, seed, limits=lim, options=trajopt.RefineOptions(backend="gcs"))
+    assert tr.feasible, tr.message
+    t = np.linspace(0.0, tr.duration_s, 20001)
+    p = tr(t)
+    agl = p[:, 2] - np.asarray(simple_sc.terrain.height(p[:, 0], p[:, 1]))
+    assert agl.max() <= 400.0

@@ -52,6 +52,7 @@ import time
 
 import numpy as np
 
+from .check import _with_ceiling
 from .limits import Limits, RefineOptions
 from .result import OptimizerOutcome
 
@@ -242,7 +243,10 @@ def _corridor_pass(scenario, seed, limits, opt, widen_m, run_scale, spacing_m=20
     if not final:
         # an intermediate pass only places the next corridor: quadratic C1 pieces are enough for that
         opt = opt.replace(gcs_order=min(opt.gcs_order, 2), gcs_continuity=1)
-    cor = corridor(scenario, seed, run_m=opt.gcs_run_m * run_scale, margin_m=opt.gcs_box_margin_m,
+    # the regions are certified under the ceiling of the limits, as the final check decides (an outside
+    # sweep: a ceiling given in Limits only was left out of the corridor)
+    cor = corridor(_with_ceiling(scenario, limits.max_agl_m), seed, run_m=opt.gcs_run_m * run_scale,
+                   margin_m=opt.gcs_box_margin_m,
                    shape=opt.gcs_corridor, clearance_m=limits.clearance_m, widen_m=widen_m,
                    max_side_m=CORRIDOR_MAX_SIDE_M, spacing_m=spacing_m)
     n = cor.n_boxes
@@ -345,8 +349,9 @@ def reference(scenario, limits: Limits | None = None, time_budget_s: float = 30.
     t0 = time.perf_counter()
     lim = limits or Limits.from_scenario(scenario)
     opt = (options or RefineOptions()).replace(backend="gcs")
-    cert = BoxCertifier(scenario, margin_m=opt.gcs_box_margin_m, clearance_m=lim.clearance_m)
-    lo, hi, sb, gb = free_space_boxes(scenario, cell_m=cell_m, levels=levels, certifier=cert)
+    boxed = _with_ceiling(scenario, lim.max_agl_m)  # (the ceiling of the limits, as in the corridor passes)
+    cert = BoxCertifier(boxed, margin_m=opt.gcs_box_margin_m, clearance_m=lim.clearance_m)
+    lo, hi, sb, gb = free_space_boxes(boxed, cell_m=cell_m, levels=levels, certifier=cert)
     gcs_info = dict(n_boxes=int(len(lo)), boxes_time_s=time.perf_counter() - t0, seed_free=True)
     if sb is None or gb is None:
         return _empty(scenario, "solver_failed", "seed-free GCS: the start or goal is in no certified box", "gcs", t0,
