@@ -260,6 +260,34 @@ def test_a_piece_from_rest_is_checked_where_it_moves(sc):
     assert "infeasible_curvature" not in [f[0] for f in res.failures], res.failures
 
 
+def test_the_ceiling_margin_of_the_flown_curve_is_the_local_slopes():
+    """A 1 m wide mast 5 km away makes the terrain's slope bound 51: the flown curve's margin under the
+    ceiling, dev sqrt(1 + G^2), takes the slope near the curve instead (flat ground there), and a curve
+    0.15 m off its samples 4 m under the ceiling is feasible (an outside sweep: a 10 m margin from a slope
+    bound 25x what the curve saw refused good trajectories)."""
+    d = {"name": "mast-far", "world": {"size_m": [5000.0, 5000.0, 600.0], "cell_m": 100.0},
+         "terrain": {"base_m": 0.0, "peaks": [{"x_m": 4500.0, "y_m": 4500.0, "h_m": 60.0, "sx_m": 1.0,
+                                               "sy_m": 1.0}]},
+         "mission": {"start_m": [500.0, 1000.0, 96.0], "goal_m": [1500.0, 1000.0, 96.0], "clearance_m": 20.0},
+         "vehicle": {"v_max_mps": 25.0, "a_max_mps2": 4.0, "min_turn_radius_m": 100.0, "max_agl_m": 100.0}}
+    mast = Scenario.from_dict(d)
+    assert mast.terrain.slope_bound() > 50.0
+    t = np.arange(0.0, 50.5, 0.5)
+    p = np.stack([np.linspace(500.0, 1500.0, len(t)), np.full(len(t), 1000.0), np.full(len(t), 96.0)], axis=1)
+    v = np.stack([np.full(len(t), 20.0), np.zeros(len(t)), np.where(np.arange(len(t)) % 2 == 0, 0.6, -0.6)],
+                 axis=1)
+    v[0] = v[-1] = [20.0, 0.0, 0.0]
+    res = check_trajectory(mast, t, p, limits=Limits.from_scenario(mast), velocities_mps=v, v_start=v[0],
+                           v_end=v[-1])
+    assert "infeasible_ceiling" not in [f[0] for f in res.failures], res.failures
+    assert res.curve["ceiling_margin_m"] < 1.0 and res.curve["max_deviation_m"] > 0.01
+    # 0.2 m under the ceiling the same curve is not certified under it
+    p[:, 2] = 99.9
+    res = check_trajectory(mast, t, p, limits=Limits.from_scenario(mast), velocities_mps=v, v_start=v[0],
+                           v_end=v[-1])
+    assert "infeasible_ceiling" in [f[0] for f in res.failures], res.failures
+
+
 def test_impossible_turn_radius_is_a_status(sc, astar_seed):
     lim = Limits.from_scenario(sc).replace(min_turn_radius_m=1e6)
     tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))

@@ -242,6 +242,25 @@ def curvature_bound(coefficients, h, pieces: int = 1, min_speed: float = 0.0):
     return kap.max(axis=1) * (1.0 + 1e-9), np.sqrt(v_lo.min(axis=1))
 
 
+def _local_ceiling_margins(scenario, p, dev) -> np.ndarray:
+    """Per piece of the sample polyline p (deviations dev of the curve from it), how much higher above the
+    ground the curve can be than the polyline: dev sqrt(1 + G^2) with G a bound of the terrain's slope within
+    reach of the piece (half its horizontal length plus dev around its midpoint), from a raster of slope
+    bounds (spacing s: each piece takes its nearest node's bound for a radius grown by s / sqrt(2)), rounded
+    up to the 1-2-5 steps."""
+    mid = 0.5 * (p[:-1, :2] + p[1:, :2])
+    half = 0.5 * np.linalg.norm(p[1:, :2] - p[:-1, :2], axis=1) + dev
+    lo, hi = mid.min(axis=0), mid.max(axis=0)
+    s = max(10.0, float(max(hi - lo)) / 200.0)  # at most ~200 x 200 nodes
+    xs = np.arange(lo[0], hi[0] + s, s)
+    ys = np.arange(lo[1], hi[1] + s, s)
+    g = np.asarray(scenario.terrain.slope_upper_grid(xs, ys, float(half.max()) + s / math.sqrt(2.0)), dtype=float)
+    ix = np.clip(np.rint((mid[:, 0] - lo[0]) / s).astype(int), 0, len(xs) - 1)
+    iy = np.clip(np.rint((mid[:, 1] - lo[1]) / s).astype(int), 0, len(ys) - 1)
+    gi = g[ix, iy]
+    return np.array([_step_up(float(d) * math.sqrt(1.0 + float(v) * float(v))) for d, v in zip(dev, gi)])
+
+
 def _step_up(x: float) -> float:
     """The smallest value of the 1-2-5 series (from 1 mm up) that is >= x."""
     if x <= 1e-3:
@@ -323,6 +342,21 @@ def _check_curve(scenario, sc_lim, lim, t, p, vel, vs, ve, pc, tol, curvature_to
         if ok:
             model = scenario_model(sc_lim).with_ceiling(low)
             ok = bool(model.segments_under_ceiling(p[:-1], p[1:]).all())
+        if not ok and max_dev > 0.0:
+            # the terrain's slope bound anywhere can be far above the slope near the curve (a mast elsewhere:
+            # an outside sweep found 214 where the curve saw 8.7, a 10 m margin and a false infeasible): per
+            # piece, the slope within reach of it
+            extras = _local_ceiling_margins(scenario, p, dev)
+            ok = bool(np.all(extras <= lim.max_agl_m))
+            for e in np.unique(extras) if ok else ():
+                on = extras == e
+                model = scenario_model(sc_lim).with_ceiling(lim.max_agl_m - float(e))
+                if not bool(model.segments_under_ceiling(p[:-1][on], p[1:][on]).all()):
+                    ok = False
+                    break
+            if ok:
+                extra = float(extras.max())
+                info["ceiling_margin_m"] = extra
         if not ok:
             failures.append(("infeasible_ceiling", f"ceiling of the flown curve: not certified {extra:g} m under "
                                                    f"{lim.max_agl_m:g} m above ground (the curve is within "
