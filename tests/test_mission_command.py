@@ -167,3 +167,15 @@ def test_an_earlier_runs_files_are_removed_and_coinciding_ends_fail(small_files,
     text = capsys.readouterr().out
     assert "FAILED: start and goal coincide" in text and "removed an earlier run's files" in text
     assert not (out / "mission.plan").exists() and not (out / "trajectory.csv").exists()
+
+
+def test_files_of_the_output_names_it_did_not_write_are_left_alone(small_files, tmp_path, capsys):
+    """A folder holding the user's own summary.txt (no run of the command wrote it: no marker) is refused
+    before any work, and the file is kept (an outside sweep: it was removed as 'an earlier run's')."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "summary.txt").write_text("my notes")
+    assert main([str(small_files / "small_geo.toml"), "--out", str(out), "--no-view"]) == 2
+    err = capsys.readouterr().err
+    assert "summary.txt" in err and "not written by this command" in err and len(err.strip().splitlines()) == 1
+    assert (out / "summary.txt").read_text() == "my notes" and not (out / "path.csv").exists()

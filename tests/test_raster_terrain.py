@@ -921,6 +921,10 @@ def test_a_frame_not_true_to_scale_is_refused(tmp_path):
     assert "terrain.crs:" in msg and "Mercator" in msg and "ground metres" in msg
     assert "scale there is 1.99" in msg or "scale there is 2.0" in msg  # 1 / cos(60 deg)
     assert "terrain.crs:" in refused(_dem_dict(path, crs="EPSG:3035"))  # equal-area: not conformal
+    # UTM 33N's formulas on an ellipsoid 0.6 % too large: pyproj calls its scale 0.9996, the ground 1.006
+    big = "+proj=tmerc +lon_0=15 +k=0.9996 +x_0=500000 +a=6416406 +rf=298.257223563 +units=m +no_defs"
+    msg = refused(_dem_dict(path, crs=big))
+    assert "terrain.crs:" in msg and "scale there is 1.005" in msg and "+a=6416406" in msg
     sc = Scenario.from_dict(_dem_dict(path, crs="EPSG:32633"), source=str(tmp_path / "s.toml"))
     assert sc.geo.crs == "EPSG:32633"
     mx, my = Transformer.from_crs("EPSG:4326", "EPSG:3857", always_xy=True).transform(15.0, 60.0)
@@ -941,3 +945,32 @@ def test_a_window_with_no_place_on_earth_or_far_away_is_refused_by_key(tmp_path)
     tif = _write_tif(tmp_path / "norway.tif", z, from_origin(500000.0, 6650000.0, 30.0, 30.0), "EPSG:32633")
     msg = refused(_dem_dict(tif, bounds_lonlat=[-84.3, 36.5, -84.2, 36.6]))
     assert "terrain.bounds_lonlat:" in msg and "inside the raster" in msg
+
+
+def test_a_reload_sees_a_source_two_vrts_down_and_a_rewrite_that_kept_its_stamp(tmp_path):
+    """GDAL lists a VRT's direct sources only: a VRT's VRT source's own source is followed too; a raster
+    rewritten in place with its size and modification time restored (cp -p, rsync -t) is read again (its
+    change time moved): both were missed by a reload (an outside sweep)."""
+    z = _hills()
+    t = from_origin(740000.0, 4050000.0, 30.0, 30.0)
+    base = _write_tif(tmp_path / "base.tif", z, t, "EPSG:32616")
+    for name, src in (("mid.vrt", "base.tif"), ("top.vrt", "mid.vrt")):
+        (tmp_path / name).write_text(f"""<VRTDataset rasterXSize="{z.shape[1]}" rasterYSize="{z.shape[0]}">
+  <SRS>EPSG:32616</SRS><GeoTransform>{t.c}, {t.a}, 0, {t.f}, 0, {t.e}</GeoTransform>
+  <VRTRasterBand dataType="Float32" band="1"><SimpleSource>
+    <SourceFilename relativeToVRT="1">{src}</SourceFilename><SourceBand>1</SourceBand>
+  </SimpleSource></VRTRasterBand></VRTDataset>""")
+    d = _dem_dict(tmp_path / "top.vrt")
+    first = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
+    _write_tif(base, z + 100.0, t, "EPSG:32616")
+    again = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
+    assert again == pytest.approx(first + 100.0, abs=1e-3)
+    tif = _write_tif(tmp_path / "same.tif", z, t, "EPSG:32616")
+    d = _dem_dict(tif)
+    before = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
+    st = os.stat(tif)
+    _write_tif(tif, z + 50.0, t, "EPSG:32616")
+    os.utime(tif, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert os.stat(tif).st_size == st.st_size and os.stat(tif).st_mtime_ns == st.st_mtime_ns
+    after = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
+    assert after == pytest.approx(before + 50.0, abs=1e-3)

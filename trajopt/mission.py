@@ -120,24 +120,39 @@ OUTPUT_FILES = ("path.csv", "path.json", "trajectory.csv", "trajectory.json", "m
                 "summary.txt")
 
 
+#: written into --out by every run: the files named OUTPUT_FILES there are then this command's to replace
+MARKER = ".acoplan-mission"
+
+
 def _out_dir(path: Path) -> tuple[Path, list[str]]:
-    """The output folder, made if needed, and the names of an earlier run's files removed from it."""
+    """The output folder, made if needed, and the names of an earlier run's files removed from it. Files of
+    those names that no run of this command wrote (no MARKER beside them) are the user's: refused, not
+    removed; a folder where a file goes is refused before any work."""
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"--out {path}: cannot create the output folder: {exc.strerror or exc}") from None
     if not path.is_dir():
         raise BadInput(f"--out {path}: not a folder")
-    removed = []
     for name in OUTPUT_FILES:
-        f = path / name
-        if f.is_file() or f.is_symlink():
-            try:
-                f.unlink()
-            except OSError as exc:
-                raise BadInput(f"--out {path}: cannot remove the earlier run's {name}: {exc.strerror or exc}") \
-                    from None
-            removed.append(name)
+        if (path / name).is_dir():
+            raise BadInput(f"--out {path}: cannot write {name}: a folder of that name is in the way")
+    present = [name for name in OUTPUT_FILES if (path / name).is_file() or (path / name).is_symlink()]
+    if present and not (path / MARKER).is_file():
+        raise BadInput(f"--out {path}: holds {', '.join(present)}, not written by this command (no {MARKER} "
+                       f"beside them): give a new or empty folder, or remove them")
+    removed = []
+    for name in present:
+        try:
+            (path / name).unlink()
+        except OSError as exc:
+            raise BadInput(f"--out {path}: cannot remove the earlier run's {name}: {exc.strerror or exc}") from None
+        removed.append(name)
+    try:
+        (path / MARKER).write_text("written by python -m trajopt.mission; its output files here are replaced by "
+                                   "its next run\n")
+    except OSError as exc:
+        raise BadInput(f"--out {path}: cannot write into the folder: {exc.strerror or exc}") from None
     return path, removed
 
 

@@ -1456,24 +1456,35 @@ _DEM_CACHE: "collections.OrderedDict" = collections.OrderedDict()
 
 
 def _sources_key(spec, path):
-    """The cache key of a DEM: the spec and the identity and stamp of every file GDAL reads for it (the
-    raster, and its .aux.xml, .prj, world file or a VRT's sources: an outside sweep rewrote a VRT's
-    source and added an offset in an .aux.xml, and a process kept planning on the old posts); None
-    when the file list cannot be had (the read then says why)."""
+    """The cache key of a DEM: the spec and the identity and stamps of every file GDAL reads for it (the
+    raster, and its .aux.xml, .prj, world file or a VRT's sources, those of a VRT among them too: an
+    outside sweep rewrote a VRT's source, two VRTs down, and added an offset in an .aux.xml, and a process
+    kept planning on the old posts); the change time is in it, so a file rewritten with its old size and
+    modification time is read again. None when the file list cannot be had (the read then says why)."""
     import os
     import warnings
 
     import rasterio
 
     try:
+        seen: set = set()
+        todo = [str(path)]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            with rasterio.open(path) as ds:
-                files = sorted(set(ds.files) | {str(path)})
+            while todo:
+                f = todo.pop()
+                if f in seen:
+                    continue
+                seen.add(f)
+                if f == str(path) or f.lower().endswith(".vrt"):
+                    if len(seen) > 256:
+                        return None  # (a VRT mosaic of hundreds of tiles: not worth a key)
+                    with rasterio.open(f) as ds:
+                        todo.extend(str(g) for g in ds.files if str(g) not in seen)
         stamps = []
-        for f in files:
+        for f in sorted(seen):
             info = os.stat(f)
-            stamps.append((f, info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns))
+            stamps.append((f, info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns, info.st_ctime_ns))
     except Exception:  # not a raster GDAL reads, a source gone: not cached
         return None
     return (spec, tuple(stamps))
@@ -1629,12 +1640,12 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
             # planned in Web Mercator at 60 N, where a frame metre is half a ground metre: a path certified
             # 30 m from the terrain passed 17 m from it)
             d = _frame_distortion(user, to_ll, (wx0, wy0, wx1, wy1))
-            if d is None or not d[0] or max(abs(d[1] - 1.0), abs(d[2] - 1.0)) > MAX_SCALE_ERROR:
-                what = ("pyproj cannot compute its scale there" if d is None else
-                        "it is not conformal there (its scale depends on the direction)" if not d[0] else
-                        f"its scale there is {d[1]:.5g}" if d[2] - d[1] < 5e-6 else
-                        f"its scale there is {d[1]:.5g} to {d[2]:.5g}")
-                raise DemError(("terrain.crs", f"{user.name} cannot be the world's frame over this window: {what}, "
+            if d is None or max(abs(d[0] - 1.0), abs(d[1] - 1.0)) > MAX_SCALE_ERROR:
+                what = ("pyproj cannot map the window into it" if d is None else
+                        f"its scale there is {d[0]:.5g}" if d[1] - d[0] < 5e-6 else
+                        f"its scale there is {d[0]:.5g} to {d[1]:.5g} (by place and direction)")
+                named = user.name if user.name and user.name != "unknown" else repr(spec.crs)
+                raise DemError(("terrain.crs", f"{named} cannot be the world's frame over this window: {what}, "
                                                f"and a frame's metres must be ground metres (scale within "
                                                f"{MAX_SCALE_ERROR:.1%} of 1) for clearances and lengths to hold; "
                                                f"leave terrain.crs out (the window's UTM zone is used) or give a "
@@ -1704,34 +1715,55 @@ def _unapply(tf, x, y):
 
 
 def _frame_distortion(crs, to_ll, win):
-    """(conformal?, least scale, largest scale) of the projected CRS ``crs`` over the window ``win`` (given
-    in the CRS ``to_ll`` transforms to longitude/latitude), on a 9 x 9 lattice over it; None if pyproj
-    cannot tell."""
-    try:
-        from pyproj import Proj
+    """(least, largest) scale of the projected CRS ``crs`` against the ground over the window ``win``
+    (given in the CRS ``to_ll`` transforms to longitude/latitude), in every direction, on a 9 x 9
+    lattice over it; None if pyproj cannot tell.
 
-        proj = Proj(crs)
+    Measured, not taken from the projection's formulas: at each lattice point, steps of 10 m along the
+    frame's x, y and diagonal are mapped to WGS 84 and measured as geodesics on its ellipsoid
+    (pyproj.Geod); the three give the local metric, whose eigenvalues bound the scale in every direction.
+    (pyproj's scale factors are relative to the CRS's own ellipsoid: an outside sweep had a frame on a
+    0.6 % larger ellipsoid, or on a sphere twice the Earth's size with PROJ's celestial-body check off,
+    pass as true to scale; a path certified 50.5 m from jacksboro's terrain passed 47.4 m from it.)"""
+    try:
+        from pyproj import CRS, Geod, Transformer
+
+        wgs = CRS.from_user_input("EPSG:4326")
+        fwd = Transformer.from_crs(wgs, crs, always_xy=True)
+        inv = Transformer.from_crs(crs, wgs, always_xy=True)
+        geod = Geod(ellps="WGS84")
         # a 9 x 9 lattice over the window, edges included: a conic's scale peaks mid-edge, not at a corner
         gx, gy = np.meshgrid(np.linspace(win[0], win[2], 9), np.linspace(win[1], win[3], 9))
         lon, lat = to_ll.transform(gx.ravel(), gy.ravel(), errcheck=True)
-        f = proj.get_factors(lon, lat, errcheck=True)
-        scales = np.concatenate([np.atleast_1d(f.meridional_scale), np.atleast_1d(f.parallel_scale)])
-        # pyproj's angular distortion is in degrees and, for transverse Mercator, numerical noise of ~1.5e-6
-        # (UTM, ETRS89 / UTM): 1e-4 deg (2e-6 rad, 2 cm over 10 km) tells conformal from not
-        conformal = bool(np.all(np.abs(np.atleast_1d(f.angular_distortion)) < 1e-4))
-        lo, hi = float(np.min(scales)), float(np.max(scales))
-        return (conformal, lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
+        X, Y = fwd.transform(lon, lat, errcheck=True)
+        X, Y = np.asarray(X, dtype=float), np.asarray(Y, dtype=float)
+        h = 10.0
+        r2 = []
+        for dx, dy in ((1.0, 0.0), (0.0, 1.0), (math.sqrt(0.5), math.sqrt(0.5))):
+            lo2, la2 = inv.transform(X + h * dx, Y + h * dy, errcheck=True)
+            lo1, la1 = inv.transform(X - h * dx, Y - h * dy, errcheck=True)
+            _, _, d = geod.inv(lo1, la1, lo2, la2)
+            r2.append((np.asarray(d, dtype=float) / (2.0 * h)) ** 2)  # (ground per frame metre)^2
+        E, G, D = r2
+        F = D - 0.5 * (E + G)
+        mid = 0.5 * (E + G)
+        rad = np.sqrt(0.25 * (E - G) ** 2 + F * F)
+        lam_lo, lam_hi = mid - rad, mid + rad
+        if not (np.all(np.isfinite(lam_lo)) and np.all(np.isfinite(lam_hi))) or lam_lo.min() <= 0.0:
+            return None
+        # frame metres per ground metre: the reciprocal
+        return float(1.0 / np.sqrt(lam_hi.max())), float(1.0 / np.sqrt(lam_lo.min()))
     except Exception:
         return None
 
 
 def _planar_enough(src, to_ll, win) -> bool:
-    """Is the projected CRS ``src`` in metres, conformal and of scale within MAX_SCALE_ERROR of 1 over
-    the window (checked on a 9 x 9 lattice over it)?"""
+    """Is the projected CRS ``src`` in metres and of scale within MAX_SCALE_ERROR of 1 over the window in
+    every direction (measured against WGS 84 geodesics on a 9 x 9 lattice over it: :func:`_frame_distortion`)?"""
     if metric_crs_problem(src):
         return False
     d = _frame_distortion(src, to_ll, win)
-    return d is not None and d[0] and max(abs(d[1] - 1.0), abs(d[2] - 1.0)) <= MAX_SCALE_ERROR
+    return d is not None and max(abs(d[0] - 1.0), abs(d[1] - 1.0)) <= MAX_SCALE_ERROR
 
 
 def _posts_problem(nx: int, ny: int, spacing: float, key: str) -> DemError | None:
@@ -1926,7 +1958,10 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
             from None
     X0, Y0, X1, Y1 = _inscribed(q)
     if not (X0 < X1 and Y0 < Y1):
-        raise DemError((win_key, f"the window is too small or too distorted to hold a rectangle in {dst.name}"))
+        named = dst.name if dst.name and dst.name != "unknown" else (repr(spec.crs) if spec.crs else "the frame")
+        raise DemError((win_key, f"the window is too small or too distorted to hold a rectangle in {named} (a frame "
+                                 f"mirrored or turned far from east/north leaves no rectangle of the window along "
+                                 f"its axes)"))
     # the source's post spacing in metres at the window's centre (for the default and the resampling)
     cxs, cys = 0.5 * (win[0] + win[2]), 0.5 * (win[1] + win[3])
     col, row = _unapply(tf, cxs, cys)
