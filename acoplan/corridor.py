@@ -144,13 +144,19 @@ class Corridor:
 _GRIDS: dict = {}
 
 
+#: the least clearance a box is certified for (a requested 0 is certified as this)
+MIN_CLEARANCE_M = 1e-6
+
+
 class BoxCertifier:
     """Certifies and grows axis-aligned boxes over one scenario's terrain (see the module docstring)."""
 
     def __init__(self, scenario, margin_m: float = 2.0, cell_m: float | None = None, grid: BoundGrid | None = None,
                  clearance_m: float | None = None):
         self.size = np.asarray(scenario.size, dtype=float)
-        self.c = float(scenario.clearance_m if clearance_m is None else clearance_m)
+        # the rules below consider the terrain cells closer than c: with c = 0 none, and the whole world, the
+        # terrain included, was certified (an outside sweep); a micrometre keeps the cells under the box
+        self.c = max(float(scenario.clearance_m if clearance_m is None else clearance_m), MIN_CLEARANCE_M)
         self.margin = float(margin_m)
         agl = getattr(scenario.vehicle, "max_agl_m", None)
         self.agl = None if agl is None else float(agl)

@@ -297,3 +297,25 @@ def test_corridor_passes_regions_free_on_their_boundaries(name, widen):
     worst = _assert_region_boundaries_free(sc, C)
     assert worst >= 0.0, worst
     _assert_regions_free(sc, C, getattr(sc.vehicle, "max_agl_m", None), n=8)
+
+
+@pytest.mark.parametrize("shape", ["box", "sloped"])
+def test_a_corridor_for_clearance_0_stays_out_of_the_terrain(complex_sc, shape):
+    """With clearance_m = 0 no terrain cell was 'closer than the clearance', and the corridor (and the
+    free-space boxes) certified the whole world, the terrain included; the sloped floor plane was -inf and
+    Drake aborted the process (an outside sweep). Now the regions are above the terrain."""
+    from trajopt import straight_line_seed
+
+    seed = straight_line_seed(complex_sc, 20)
+    C = corridor(complex_sc, seed, shape=shape, clearance_m=0.0)
+    assert C.n_boxes > 1
+    for i in range(C.n_boxes):
+        A, b = C.halfspaces(i)
+        assert np.all(np.isfinite(b))
+        p = _dense(C.lo[i], C.hi[i], 12)
+        p = p[np.all(p @ A.T <= b + 1e-9, axis=1)]
+        assert len(p) == 0 or np.all(p[:, 2] > complex_sc.terrain.height(p[:, 0], p[:, 1]))
+    lo, hi, _, _ = free_space_boxes(complex_sc, certifier=BoxCertifier(complex_sc, clearance_m=0.0))
+    for a, z in zip(lo, hi):
+        p = _dense(a, z, 9)
+        assert np.all(p[:, 2] > complex_sc.terrain.height(p[:, 0], p[:, 1]))
