@@ -143,3 +143,42 @@ def test_a_ceiling_given_in_the_limits_is_the_corridors(simple_sc):
     p = tr(t)
     agl = p[:, 2] - np.asarray(simple_sc.terrain.height(p[:, 0], p[:, 1]))
     assert agl.max() <= 400.0
+
+
+CEILING_WORLD = """
+name = "ceiling"
+[world]
+size_m = [2000.0, 2000.0, 800.0]
+cell_m = 40.0
+[terrain]
+base_m = 20.0
+peaks = [ { x_m = 700.0, y_m = 800.0, h_m = 300.0, sx_m = 200.0, sy_m = 250.0 },
+          { x_m = 1300.0, y_m = 1200.0, h_m = 250.0, sx_m = 180.0, sy_m = 150.0 },
+          { x_m = 1000.0, y_m = 300.0, h_m = -15.0, sx_m = 150.0, sy_m = 150.0 } ]
+[mission]
+start_m = [150.0, 150.0, 70.0]
+goal_m = [1850.0, 1850.0, 80.0]
+clearance_m = 30.0
+[vehicle]
+v_max_mps = 15.0
+a_max_mps2 = 3.0
+min_turn_radius_m = 80.0
+max_agl_m = 70.0
+max_climb_mps = 4.0
+max_sink_mps = 3.0
+"""
+
+
+def test_a_gcs_curve_whose_flown_curve_turns_too_tight_is_polished(tmp_path):
+    """The GCS curve's samples met the turn radius, the flown curve (the Hermite through them) turned at
+    76 m against 80 m, and gcs_polish="auto" returned infeasible_curvature without polishing (an outside
+    sweep, a BIT* seed); the polish now runs on that verdict too, and the result is feasible."""
+    import tomllib
+
+    sc = acoplan.Scenario.from_dict(tomllib.loads(CEILING_WORLD))
+    seed = np.array([[150.0, 150.0, 70.0], [543.8980664464302, 406.17557274723634, 98.84500690029489], [690.8707428793692, 468.67723846142553, 125.49738003726942], [812.2190640808602, 530.0188480892176, 126.66113704417315], [880.85712155702, 570.1354110645154, 120.45508439414998], [1157.0398073980657, 841.7362422254511, 86.48423627162109], [1430.6145626893635, 1034.2375276929424, 107.91541794944443], [1489.207389453955, 1095.460521714355, 120.06787631452887], [1604.5841685703801, 1344.3136970513083, 91.71754574536799], [1850.0, 1850.0, 80.0]])
+    tr = trajopt.refine(sc, seed, limits=trajopt.Limits.from_scenario(sc),
+                        options=trajopt.RefineOptions(backend="gcs"))
+    assert tr.feasible, tr.message
+    assert tr.info["gcs"]["meets_curvature"]  # the samples met it: only the flown curve did not
+    assert tr.info["gcs"]["polish"]["reason"] == "the flown curve's curvature"

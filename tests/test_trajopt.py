@@ -288,6 +288,19 @@ def test_the_ceiling_margin_of_the_flown_curve_is_the_local_slopes():
     assert "infeasible_ceiling" in [f[0] for f in res.failures], res.failures
 
 
+def test_clearance_and_ceiling_failing_together_are_both_named(sc):
+    """A polyline through the hill whose other end is 300 m above flat ground under a 100 m ceiling: both
+    failures, each under its own label (the clearance's message was given under the ceiling's)."""
+    x = np.linspace(2000.0, 3800.0, 361)
+    p = np.stack([x, np.full_like(x, 2000.0), np.linspace(400.0, 300.0, len(x))], axis=1)
+    t = np.arange(len(x)) * 0.5
+    res = check_trajectory(sc, t, p, limits=Limits.from_scenario(sc).replace(max_agl_m=100.0))
+    kinds = dict(res.failures)
+    assert "infeasible_clearance" in kinds and "infeasible_ceiling" in kinds, res.failures
+    assert kinds["infeasible_ceiling"].startswith("ceiling: ") and "above ground" in kinds["infeasible_ceiling"]
+    assert kinds["infeasible_clearance"].startswith("clearance: ")
+
+
 def test_impossible_turn_radius_is_a_status(sc, astar_seed):
     lim = Limits.from_scenario(sc).replace(min_turn_radius_m=1e6)
     tr = refine(sc, astar_seed, limits=lim, options=RefineOptions(max_iterations=8))

@@ -453,10 +453,16 @@ def check_trajectory(scenario, times_s, positions_m, limits: Limits | None = Non
     seg_len = np.linalg.norm(np.diff(p, axis=0), axis=1)
     length = float(seg_len.sum())
     # clearance and ceiling (check_path's verdict covers both; its message says which)
-    if not pc.collision_free and pc.inside_world and not pc.under_ceiling:
-        failures.append(("infeasible_ceiling", "ceiling: " + pc.message))
-    elif not pc.collision_free and pc.inside_world:
-        failures.append(("infeasible_clearance", "clearance: " + pc.message))
+    if not pc.collision_free and pc.inside_world:
+        # both can fail: check_path's message is then the clearance's (an outside sweep found it under the
+        # ceiling's label)
+        clearance_bad = not pc.min_clearance_m >= lim.clearance_m
+        if clearance_bad or pc.under_ceiling:
+            failures.append(("infeasible_clearance", "clearance: " + pc.message))
+        if not pc.under_ceiling:
+            failures.append(("infeasible_ceiling", "ceiling: " + (
+                pc.message if not clearance_bad else
+                f"the sample polyline rises above {lim.max_agl_m:g} m above ground (up to {pc.max_agl_m:.1f} m)")))
     elif pc.min_clearance_m < lim.clearance_m:
         failures.append(("infeasible_clearance",
                          f"clearance: {pc.min_clearance_m:.2f} m < {lim.clearance_m} m at {_fmt(pc.worst_point_m)}"))

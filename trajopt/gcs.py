@@ -191,6 +191,27 @@ def _polish(scenario, samples, limits, opt, v_start, v_end, gcs_info, out_info, 
                             curvature_per_m=sout.curvature_per_m, history=hist, info=info), info, sout
 
 
+def finish_with_polish(scenario, limits, opt, out, v_start, v_end, t0):
+    """The refinement's finish (time law, independent check) of a GCS outcome; with ``gcs_polish="auto"``,
+    when the curve was not polished and the check finds the flown curve turning tighter than the limit
+    (its samples met it: the flown curve is the Hermite through them), the SCP polish from its samples
+    and the finish again (an outside sweep: a GCS curve whose samples met R_min flew at 76 m against 80 m,
+    infeasible, where the polish made it feasible)."""
+    from .refine import _finish
+
+    traj = _finish(scenario, limits, opt, out, v_start, v_end, t0)
+    gcs_info = out.info.get("gcs") if isinstance(out.info, dict) else None
+    if (str(traj.status) != "infeasible_curvature" or opt.gcs_polish != "auto" or out.samples_m is None
+            or gcs_info is None or gcs_info.get("polish") is not None):
+        return traj
+    polished, _, _ = _polish(scenario, np.asarray(out.samples_m, dtype=float), limits, opt, v_start, v_end,
+                             gcs_info, out.info, "the flown curve's curvature")
+    if polished is None:
+        return traj
+    again = _finish(scenario, limits, opt, polished, v_start, v_end, t0)
+    return again if again.feasible or not traj.feasible else traj
+
+
 def _finish_gcs(scenario, traj, limits, opt, v_start, v_end, gcs_info, info, iterations, waypoints):
     """Samples of the GCS curve, the curvature test and (when needed) the SCP polish -> OptimizerOutcome."""
     samples = _sample_curve(traj, opt.sample_spacing_m)
@@ -406,4 +427,4 @@ def reference(scenario, limits: Limits | None = None, time_budget_s: float = 30.
     if out is None:
         out = _finish_gcs(scenario, traj, lim, opt, None, None, gcs_info, {"reference": True}, 1, wp)
         out.info["gcs"]["total_optimize_time_s"] = time.perf_counter() - t0
-    return _finish(scenario, lim, opt, out, None, None, t0)
+    return finish_with_polish(scenario, lim, opt, out, None, None, t0)

@@ -133,9 +133,9 @@ def refine(scenario, seed_path, limits: Limits | None = None, options: RefineOpt
 
         out = kto_optimize(scenario, seed, lim, opt, vs, ve)
     elif opt.backend == "gcs":
-        from .gcs import gcs_optimize
+        from .gcs import finish_with_polish, gcs_optimize
 
-        out = gcs_optimize(scenario, seed, lim, opt, vs, ve)
+        return finish_with_polish(scenario, lim, opt, gcs_optimize(scenario, seed, lim, opt, vs, ve), vs, ve, t0)
     else:
         from .scp import scp_optimize
 
