@@ -99,6 +99,8 @@ _THREADED = frozenset({"PRM", "PRMstar"})
 _UNIT_M = 1000.0
 # Planner options given in metres (m^power) and passed to OMPL in its kilometres.
 _LENGTH_OPTIONS = {"range": 1, "freespacevolume": 3}
+#: an integer option whose name has one of these is a count (of samples, of a batch's samples, ...)
+_COUNT_WORDS = ("num", "samples", "batch", "neighbors", "neighbours")
 # BITstar.getPlannerData leaks the SpaceInformation in C++ (nanobind then reports it
 # at exit), so BIT*'s info["states"] is None.
 _PLANNER_DATA_LEAKS = frozenset({"BITstar"})
@@ -275,6 +277,9 @@ def _apply_planner_options(planner, options: dict) -> dict:
                 raise ValueError(f"{where}: must be a positive length in metres")
             if "bias" in opt and not 0.0 <= float(val) <= 1.0:
                 raise ValueError(f"{where}: must be a probability in [0, 1]")
+            if numeric and isinstance(current, int) and any(w in opt for w in _COUNT_WORDS) and not float(val) >= 1:
+                # (0 samples per batch: BIT* ran 500 000 iterations to "no path"; an outside sweep)
+                raise ValueError(f"{where}: must be a count of at least 1")
         try:
             getattr(planner, name)(val / _UNIT_M**power if power else val)
         except TypeError as exc:
@@ -533,7 +538,10 @@ def _solve(ob, og, model, name, cls_name, seed, start, goal, size, point_ok, seg
                               seed=seed, info=info)
         extra = ""
         if pdef.hasApproximateSolution():
-            extra = f"; its best approximate path ends {pdef.getSolutionDifference() * u:.1f} m from the goal"
+            gap = pdef.getSolutionDifference() * u
+            extra = (f"; its best approximate path ends {gap:.1f} m from the goal" if gap >= 0.05 else
+                     f"; its best approximate path ends {gap:.2g} m from the goal, but OMPL did not report it as "
+                     f"an exact solution")
         runs = f"ran {iterations_run} iterations, " if iterations_run is not None else ""
         return _no_path(name, f"{cls_name} found no path to the goal within the budget ({budget}, "
                               f"{runs}status {status}){extra}",

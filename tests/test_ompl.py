@@ -251,3 +251,8 @@ def test_option_values_ompl_would_ignore_or_misread_are_refused(blocked):
             acoplan.plan(blocked, "ompl-rrtconnect", seed=0, time_s=0.2, **kw)
     ok = acoplan.plan(blocked, "ompl-rrtstar", seed=0, time_s=0.2, planner_options={"range": 300.0, "GoalBias": 0.2})
     assert ok.info["planner_options"] == {"Range": 300.0, "GoalBias": 0.2}
+    # counts of samples: 0 made BIT* run for its whole budget to "no path" (an outside sweep)
+    for planner, opts in (("ompl-bitstar", {"SamplesPerBatch": 0}), ("ompl-fmt", {"NumSamples": 0}),
+                          ("ompl-fmt", {"NumSamples": -3})):
+        with pytest.raises(ValueError, match="a count of at least 1"):
+            acoplan.plan(blocked, planner, seed=0, time_s=0.2, planner_options=opts)
