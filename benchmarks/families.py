@@ -468,10 +468,11 @@ def load_family(path: str | Path) -> Family:
     top = size[2] if size else 1e6
     base = r.span(t.get("base_m"), "terrain.base_m", Span(0.0, 0.0), lo=-1e5, hi=1e5)
     count = r.span(t.get("count"), "terrain.count", Span(0, 0), integer=True, lo=0, hi=10_000)
-    height = r.span(t.get("height_m"), "terrain.height_m", None, positive=True, hi=1e5)
+    # (numbers are written to 0.1 m: a smaller height is a peak of 0 m, refused in every world; an outside sweep)
+    height = r.span(t.get("height_m"), "terrain.height_m", None, lo=0.1, hi=1e5)
     width = r.span(t.get("width_m"), "terrain.width_m", None, lo=1.0, hi=1e7)
     pits = r.span(t.get("pits"), "terrain.pits", Span(0, 0), integer=True, lo=0, hi=10_000)
-    pit_depth = r.span(t.get("pit_depth_m"), "terrain.pit_depth_m", None, positive=True, hi=1e5)
+    pit_depth = r.span(t.get("pit_depth_m"), "terrain.pit_depth_m", None, lo=0.1, hi=1e5)
     pit_width = r.span(t.get("pit_width_m"), "terrain.pit_width_m", None, lo=1.0, hi=1e7)
     if count and count.hi > 0:
         for v, k in ((height, "height_m"), (width, "width_m")):
@@ -518,9 +519,13 @@ def load_family(path: str | Path) -> Family:
 
     v = tabs["vehicle"] or None
     if v:
+        from acoplan.scenario import ALTITUDE_LIMIT_RANGES, VEHICLE_RANGES
+
         for k in _SECTIONS["vehicle"][0] + _SECTIONS["vehicle"][1]:
             if k in v:
-                r.number(v[k], f"vehicle.{k}", positive=True)
+                # the scenario loader's ranges: a value it refuses would skip every world (an outside sweep)
+                lo, hi, _unit = {**VEHICLE_RANGES, **ALTITUDE_LIMIT_RANGES}[k]
+                r.number(v[k], f"vehicle.{k}", lo=lo, hi=hi)
         agl = v.get("max_agl_m")
         if isinstance(agl, (int, float)) and not isinstance(agl, bool) and altitude is not None \
                 and altitude.hi > agl:

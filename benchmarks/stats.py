@@ -21,8 +21,8 @@ no score there (NaN) and that world leaves every comparison involving it.
 * **pairwise tests**: the Wilcoxon signed-rank test (``scipy.stats.wilcoxon``,
   two-sided, zero differences dropped) on the per-world log ratio
   ``log(score_A / score_B)`` (scale-free: a 10 km world does not outweigh a
-  1 km one; a failure on one side is a difference larger than any finite one,
-  on both sides a tie), with Holm's correction over the pairs of one table;
+  1 km one; a failure on one side is a difference larger than any finite one;
+  worlds where both failed are left out of the pair), with Holm's correction over the pairs of one table;
 * **performance profiles** (Dolan & Moré 2002): per world the ratio of a
   label's score to the best score of the stage there; rho(tau) = the fraction
   of worlds with ratio <= tau.
@@ -227,7 +227,8 @@ def holm(pvalues) -> list:
 
 
 def _log_ratio_diffs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """log(a/b) per world; a failure on one side beats every finite difference, on both a tie."""
+    """log(a/b) per world; a failure on one side beats every finite difference (on both: a tie, though the
+    pairs leave such worlds out)."""
     fa, fb = np.isfinite(a), np.isfinite(b)
     d = np.zeros(len(a))
     both = fa & fb

@@ -146,6 +146,9 @@ def test_min_distance_placement(tmp_path):
     (("corner_margin_m = 50.0", "corner_margin_m = 600.0"), "mission.corner_margin_m"),
     (("cell_m = 100.0", "cell_m = 0.01"), "world.cell_m"),
     (("keep_clear_m = 250.0", "keep_clear_m = 250.0\nkeep_clear = 3"), "terrain.keep_clear"),
+    # values no world can have (an outside sweep: every world was skipped, one by one, after its draws)
+    (("height_m = [100.0, 220.0]", "height_m = [0.01, 0.04]"), "terrain.height_m[0]"),
+    (("clearance_m = 20.0", "clearance_m = 20.0\n[vehicle]\nv_max_mps = 1e9"), "vehicle.v_max_mps"),
 ])
 def test_a_bad_family_names_the_key(tmp_path, change, key):
     fam = write(tmp_path, TINY.replace(*change))
