@@ -529,6 +529,29 @@ def box_overlaps(lo, hi, min_thickness_m: float = 1.0, min_face_m: float | None 
     return list(zip(i.tolist(), j.tolist()))
 
 
+def _end_hint(scenario, cert, P, i) -> str:
+    """Why the start or the goal (seed point 0 or the last) can be in no region: within the box margin of the
+    clearance or of the ceiling (an outside sweep: the message named the seed point only)."""
+    if i not in (0, len(P) - 1):
+        return ""
+    which = "start" if i == 0 else "goal"
+    p = np.asarray(P[i], dtype=float)
+    clr = float(scenario.terrain.clearance(p[None, :], cap_m=cert.c + 4.0 * cert.margin + 1.0)[0])
+    why = []
+    if clr < cert.c + cert.margin:
+        why.append(f"is {clr:.2f} m from the terrain, within margin_m = {cert.margin:g} m of the clearance "
+                   f"{cert.c:g} m")
+    if cert.agl is not None:
+        agl = float(p[2] - scenario.terrain.height(p[0], p[1]))
+        if agl > cert.agl - cert.margin:
+            why.append(f"is {agl:.2f} m above the ground, within margin_m = {cert.margin:g} m of the ceiling "
+                       f"{cert.agl:g} m")
+    if not why:
+        return ""
+    return (f": the {which} " + " and ".join(why) + ", where a region's floor (ceiling) keeps that margin: no "
+            "region can hold it (the SCP backend can; or a smaller gcs_box_margin_m)")
+
+
 def corridor(scenario, seed_path, *, spacing_m: float = 20.0, pad_m: float = 12.0, margin_m: float = 2.0,
              run_m: float = 300.0, step_m: float = 250.0, max_side_m: float | None = None,
              min_height_m: float = 10.0, min_overlap_m: float = 2.0, slack_m: float = 10.0,
@@ -600,7 +623,8 @@ def corridor(scenario, seed_path, *, spacing_m: float = 20.0, pad_m: float = 12.
         if not ok:
             raise ValueError(f"no certified box at seed point {i} of {N} ({np.round(P[i], 1).tolist()}): floor "
                              f"{lo[2]:.1f} m, ceiling {hi[2]:.1f} m" + ("" if prev is None else
-                                                                        ", or no overlap with the previous box"))
+                                                                        ", or no overlap with the previous box")
+                             + _end_hint(scenario, cert, P, i))
         lo, hi = cert.grow(lo, hi, step_m=step_m, max_side_m=max_side_m)
         # a seed point is covered when its ground track is in the footprint and the box's floor is not
         # far above the point's own (a box grown over a descent must not keep the curve up high)
@@ -723,7 +747,8 @@ def _sloped_corridor(scenario, seed_path, cert, t0, *, spacing_m, pad_m, run_m, 
             w = max(pad_m, 0.5 * w)
         if not ok:
             raise ValueError(f"no certified region at seed point {i} of {N} ({np.round(P[i], 1).tolist()})"
-                             + ("" if prev is None else ", or no overlap with the previous one"))
+                             + ("" if prev is None else ", or no overlap with the previous one")
+                             + _end_hint(scenario, cert, P, i))
         lo, hi = cert.grow_plane(reg[0], reg[1], reg[2], step_m=step_m, max_side_m=max_side_m)
         a, b, d, e = reg[2]
         corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])

@@ -319,3 +319,18 @@ def test_a_corridor_for_clearance_0_stays_out_of_the_terrain(complex_sc, shape):
     for a, z in zip(lo, hi):
         p = _dense(a, z, 9)
         assert np.all(p[:, 2] > complex_sc.terrain.height(p[:, 0], p[:, 1]))
+
+
+def test_a_start_within_the_box_margin_of_the_clearance_is_named():
+    """No region can hold a start within margin_m of the clearance; the message says so (it named the seed
+    point only; an outside sweep)."""
+    from trajopt import straight_line_seed
+
+    sc = acoplan.Scenario.from_dict({
+        "name": "flat", "world": {"size_m": [1500.0, 1000.0, 300.0], "cell_m": 50.0},
+        "terrain": {"base_m": 10.0, "peaks": [{"x_m": 750.0, "y_m": 900.0, "h_m": 40.0, "sx_m": 100.0,
+                                               "sy_m": 100.0}]},
+        "mission": {"start_m": [100.0, 500.0, 40.5], "goal_m": [1400.0, 500.0, 60.0], "clearance_m": 30.0}})
+    for shape in ("box", "sloped"):
+        with pytest.raises(ValueError, match=r"the start is 30\.50 m from the terrain, within margin_m = 2 m"):
+            corridor(sc, straight_line_seed(sc, 20), shape=shape)
