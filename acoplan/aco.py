@@ -191,6 +191,10 @@ _K_IMPROVED, _K_DQ, _K_D, _K_Q = 0, 1, 2, 3
 
 
 # ----------------------------------------------------------------------------- config
+#: the largest colony tables (bytes) a run allocates
+MAX_COLONY_BYTES = 4 * 2**30
+
+
 @dataclass(frozen=True)
 class ACOConfig:
     """One ACO configuration. Defaults: the paper's table and the full method.
@@ -1114,6 +1118,13 @@ def run_aco(graph, config: ACOConfig = PROPOSED, seed=None, *, pheromone: bool =
         layered = False
         cheb = int(np.max(np.abs(graph.grid.nearest_index(graph.goal) - graph.grid.nearest_index(graph.start))))
         max_steps = int(cfg.max_steps) if cfg.max_steps is not None else 4 * cheb + 20
+    # the colony's tables: every ant's path (int64, n_ants x (max_steps + 1)) and its bookkeeping; refused
+    # before the allocation (an outside sweep: n_ants = 10**9 ended in numba's MemoryError)
+    need = 8.0 * cfg.n_ants * (max_steps + 1) * 2 + 16.0 * cfg.n_iterations
+    if need > MAX_COLONY_BYTES:
+        raise ValueError(f"ACOConfig: {cfg.n_ants} ants x {max_steps} steps x {cfg.n_iterations} iterations need "
+                         f"about {need / 2**30:.3g} GiB of tables, more than the limit of "
+                         f"{MAX_COLONY_BYTES / 2**30:g} GiB: fewer ants (n_ants) or steps (max_steps)")
     rng = np.random.default_rng(seed)
     kseed = int(rng.integers(0, 2**31 - 1))
     R = np.arange(1, cfg.n_iterations + 1, dtype=float)

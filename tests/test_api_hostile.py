@@ -275,6 +275,17 @@ def test_a_tube_radius_past_the_grid_is_the_whole_plane(sc):
     assert huge.success and np.array_equal(huge.path, whole.path)
 
 
+def test_a_colony_too_large_for_memory_is_refused_before_allocating(sc):
+    """n_ants = 10**9 ended in numba's MemoryError from inside the kernel (an outside sweep)."""
+    import dataclasses
+
+    from acoplan.aco import ACOConfig
+
+    big = dataclasses.replace(ACOConfig(), n_ants=10**9, n_iterations=3)
+    with pytest.raises(ValueError, match=r"n_ants.*GiB|GiB.*n_ants"):
+        acoplan.plan(sc, "aco-proposed", config=big, seed=0)
+
+
 def test_trajopt_submodules_are_attributes_after_a_plain_import():
     import subprocess
     import sys
