@@ -113,6 +113,14 @@ def plan_stage(problem, planner: str, seed: int | None, options: dict | None = N
                       reported_length_m=finite_or_none(res.length_m), iterations=res.iterations,
                       time_s=res.time_s, graph_time_s=res.graph_time_s, history=[dict(h) for h in res.history],
                       info={k: v for k, v in dict(res.info).items() if k != "config_fields"})
+    if len(path) and not np.isfinite(path).all():
+        # not a path: a failed run of the planner (it was a harness error, left out of the statistics, so a
+        # planner returning NaN "successes" scored 100 %; an outside sweep)
+        rec.claimed_free = res.status == "success"
+        rec.collision_free = False
+        rec.check_message = f"the planner's path has non-finite coordinates ({int((~np.isfinite(path)).any(axis=1).sum())} " \
+                            f"of its {len(path)} points): not a path"
+        return rec
     if len(path):
         rec.path_m = path
         rec.claimed_free = res.status == "success"

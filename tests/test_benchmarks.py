@@ -363,3 +363,22 @@ def test_without_ompl_the_default_run_drops_the_references(monkeypatch, tmp_path
     assert args.ompl_dropped == ["ompl-rrtstar", "ompl-bitstar"]
     # asked for by name, they are a usage error
     assert bench_run.main([SMALL, "--planners", "ompl-rrtstar", "--out", str(tmp_path / "o")]) == 2
+
+
+def test_a_planners_non_finite_success_is_a_failed_run_not_a_harness_error(monkeypatch):
+    """A (plugin) planner that reports success with NaN in its path: the run is recorded as a failure it
+    claimed free, so the statistics count it (it was a harness error, left out: a planner scored 8/8 where it
+    had failed 4 of 12 worlds; an outside sweep)."""
+    import acoplan
+    from benchmarks.pipeline import plan_stage
+
+    sc = acoplan.Scenario.load("simple")
+    bad = np.vstack([sc.start_m, [np.nan, 1.0, 2.0], sc.goal_m])
+
+    def fake_plan(problem, planner, seed=None, **kw):
+        return acoplan.PlanResult(bad, 1.0, "success", "", planner)
+
+    monkeypatch.setattr(acoplan, "plan", fake_plan)
+    rec = plan_stage(sc, "nan-planner", 0)
+    assert rec.claimed_free is True and rec.collision_free is False
+    assert "non-finite" in rec.check_message and rec.status == "success"
