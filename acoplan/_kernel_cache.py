@@ -39,10 +39,24 @@ def sources_hash() -> str:
     return h.hexdigest()[:20]
 
 
+def _cache_dirs() -> list[Path]:
+    """Where numba caches the package's kernels: beside each source folder (``__pycache__``), or, with
+    ``NUMBA_CACHE_DIR`` set, in that folder's subfolder for it (numba's ``_UserProvidedCacheLocator``:
+    ``<dir name>_<sha1 of the folder's path>``)."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    dirs = []
+    for d in sorted({p.parent for p in _sources()}):
+        if user:
+            sub = d.name + "_" + hashlib.sha1(str(d).encode()).hexdigest()
+            dirs.append(Path(user) / sub)
+        else:
+            dirs.append(d / "__pycache__")
+    return dirs
+
+
 def drop_cache() -> None:
-    """Remove the package's numba cache files (beside the sources)."""
-    for d in {p.parent for p in _sources()}:
-        cache = d / "__pycache__"
+    """Remove the package's numba cache files (where numba keeps them, :func:`_cache_dirs`)."""
+    for cache in _cache_dirs():
         if cache.is_dir():
             for f in cache.iterdir():
                 if f.suffix in (".nbi", ".nbc"):
@@ -50,10 +64,12 @@ def drop_cache() -> None:
 
 
 def ensure_fresh() -> None:
-    """Remove the package's numba cache files if the sources changed since they were written."""
+    """Remove the package's numba cache files if the sources changed since they were written. The stamp
+    lives with the cache (with ``NUMBA_CACHE_DIR``, there: an outside audit found a cache there never
+    dropped, and the stamp written into the source tree)."""
     try:
         digest = sources_hash()
-        stamp_dir = _PKG / "__pycache__"
+        stamp_dir = _cache_dirs()[0]  # (the package's own folder comes first: sorted)
         stamp = stamp_dir / _STAMP
         if stamp.is_file() and stamp.read_text().strip() == digest:
             return

@@ -778,6 +778,39 @@ class PathCheck:
         return max(4.0 * float(scenario.clearance_m), 200.0)
 
 
+def _far_minimum(total: int, at, exact, seeds, chunk: int) -> tuple[float, int]:
+    """(min, first index of it) of the exact clearance V over samples 0..total-1 (``at(g)`` their points,
+    ``exact(g)`` their uncapped V): V is 1-Lipschitz, so a sample between two computed ones i < j is at
+    least (V_i + V_j - arc(i, j)) / 2; intervals that could hold a value below the least found are halved
+    until none can (to 1e-6 m)."""
+    # arc length of the samples along the polyline, in chunks
+    arc = np.zeros(total)
+    prev = None
+    for g0 in range(0, total, chunk):
+        pts = at(np.arange(g0, min(total, g0 + chunk)))
+        steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        first = 0.0 if prev is None else float(np.linalg.norm(pts[0] - prev))
+        base = 0.0 if g0 == 0 else arc[g0 - 1]
+        arc[g0:g0 + len(pts)] = base + first + np.concatenate([[0.0], np.cumsum(steps)])
+        prev = pts[-1]
+    idx = np.unique(np.concatenate([np.asarray(seeds, dtype=np.int64), [0, total - 1],
+                                    np.linspace(0, total - 1, min(total, 65)).astype(np.int64)]))
+    vals = np.asarray(exact(idx), dtype=float)
+    while True:
+        best = float(vals.min())
+        i, j = idx[:-1], idx[1:]
+        lb = 0.5 * (vals[:-1] + vals[1:] - (arc[j] - arc[i]))
+        split = (j - i > 1) & (lb < best - 1e-6)
+        if not split.any():
+            break
+        mid = (i[split] + j[split]) // 2
+        order = np.argsort(np.concatenate([idx, mid]), kind="stable")
+        idx = np.concatenate([idx, mid])[order]
+        vals = np.concatenate([vals, np.asarray(exact(mid), dtype=float)])[order]
+    m = int(np.argmin(vals))  # (idx ascending: the first of ties)
+    return float(vals[m]), int(idx[m])
+
+
 def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | None = None, *,
                max_samples: int | None = None) -> PathCheck:
     """Check a polyline against the scenario's terrain, clearance and world box.
@@ -896,8 +929,10 @@ def check_path(scenario, path, spacing_m: float = 5.0, model: ClearanceModel | N
         pool = np.sort(pool[lb[pool] <= min(clr, cap) + slack])
         batch *= 2
     if not clr < cap:
-        # every sample is at least `cap` away: the exact clearance of the lowest-bound samples
-        clr, k = lowest(np.sort(seeds), np.inf)
+        # every sample is at least `cap` away, where the bounds no longer rank them (the lowest-bound
+        # samples were near-arbitrary: an outside sweep got 2600 m for a path 1445 m from a hill beside it):
+        # the exact, uncapped minimum by bisection along the path, the clearance being 1-Lipschitz
+        clr, k = _far_minimum(total, at, lambda g: clearance(at(g), cap_m=np.inf), seeds, chunk)
     worst = at(np.array([k]))[0]
 
     size = scenario.size

@@ -369,7 +369,7 @@ def _background(lock: Path) -> int:
         warm_up(log=lambda *_: None, jobs=max(1, min(len(PARTS), (os.cpu_count() or 1) - 1)), record=False)
         if _signature() == sig:
             _record_warm()
-        elif not os.environ.get("NUMBA_CACHE_DIR"):
+        else:
             # the sources changed while it compiled: what it cached may hold the old code of another module
             # (the hazard acoplan._kernel_cache guards against at import), so none of it is kept
             from ._kernel_cache import drop_cache

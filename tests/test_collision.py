@@ -123,3 +123,24 @@ def test_the_slope_raster_scales_with_the_grid_not_a_fixed_count():
     assert big.reach_m == pytest.approx(50.0 + 150.0)
     w = acoplan.World(acoplan.Scenario.load("complex"))
     assert w.model.reach_m == 350.0 and w.model.raster_m == 10.0
+
+
+def test_min_clearance_of_a_path_far_from_the_terrain_is_the_exact_minimum():
+    """Every sample farther than the search cap from the terrain, the nearest terrain beside the path: the
+    reported minimum was that of 64 near-arbitrary samples (2600 m for 1444.8 m; an outside sweep). It is
+    the exact minimum over the samples (the clearance is 1-Lipschitz along the path)."""
+    import acoplan
+    from acoplan.metrics import resample_polyline
+
+    sc = acoplan.Scenario.from_dict({
+        "name": "far", "world": {"size_m": [10000.0, 10000.0, 5000.0], "cell_m": 100.0},
+        "terrain": {"base_m": 0.0, "peaks": [{"x_m": 5000.0, "y_m": 6500.0, "h_m": 2500.0, "sx_m": 300.0,
+                                              "sy_m": 300.0}]},
+        "mission": {"start_m": [100.0, 5000.0, 2600.0], "goal_m": [9900.0, 5000.0, 2600.0], "clearance_m": 50.0}})
+    path = np.array([sc.start_m, sc.goal_m])
+    chk = acoplan.check_path(sc, path)
+    samples = resample_polyline(path, 5.0)
+    near = samples[np.abs(samples[:, 0] - 5000.0) < 600.0]
+    truth = float(sc.terrain.clearance(near, cap_m=np.inf).min())
+    assert chk.collision_free and chk.min_clearance_m == pytest.approx(truth, abs=1e-6)
+    assert truth == pytest.approx(1444.786, abs=1e-3)

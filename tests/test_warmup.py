@@ -98,3 +98,29 @@ def test_background_warmup_fills_a_cold_cache(tmp_path):
     # every planner kernel the second process called came from the cache
     assert st["astar_misses"] == 0 and st["colony_misses"] == 0, st
     assert st["astar_hits"] >= 1 and st["colony_hits"] >= 1, st
+
+
+def test_a_cache_in_numba_cache_dir_is_dropped_when_the_sources_change(tmp_path):
+    """With NUMBA_CACHE_DIR the package's kernels are cached there (numba's locator: <folder>_<sha1 of its
+    path>); the freshness stamp lives with them and a change of the sources drops them, as beside the
+    sources (an outside audit: that cache was never dropped, and the stamp went into the source tree)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), ACOPLAN_BACKGROUND_WARMUP="0")
+    code = ("import numba.core.caching as C, acoplan, acoplan.astar as A\n"
+            "from acoplan import _kernel_cache as K\n"
+            "d = K._cache_dirs()\n"
+            "assert str(d[0]) == C.UserProvidedCacheLocator(A._astar_kernel.py_func, A.__file__).get_cache_path()\n"
+            "assert (d[0] / K._STAMP).read_text().strip() == K.sources_hash()\n"
+            "print(d[0])\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    cache = Path(r.stdout.strip())
+    (cache / "fake.nbi").write_text("x")
+    (cache / "acoplan-kernels.stamp").write_text("another source hash\n")
+    r = subprocess.run([sys.executable, "-c", "import acoplan"], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert not (cache / "fake.nbi").exists()
