@@ -5,7 +5,8 @@ compiled function of another module (every generic kernel calls a terrain
 kind's primitives) keeps its old machine code when that other module changes.
 So the cache of the whole package is dropped whenever any source that can
 hold compiled code changes: at import, a hash of those sources is compared
-with the one stored beside the cache, and on a mismatch the package's cache
+with the one stored beside the cache (beside the sources, or in
+``NUMBA_CACHE_DIR`` when that is set), and on a mismatch the package's cache
 files are removed. A source holds compiled code only if it uses numba or the
 package's kernel decorators (kernels capture globals from their own module,
 and call only compiled functions, which live in such modules), so editing a module without numba
@@ -44,10 +45,13 @@ def _cache_dirs() -> list[Path]:
     ``NUMBA_CACHE_DIR`` set, in that folder's subfolder for it (numba's ``_UserProvidedCacheLocator``:
     ``<dir name>_<sha1 of the folder's path>``)."""
     user = os.environ.get("NUMBA_CACHE_DIR")
+    # numba names the folder from the module's path as imported (abspath, symlinks kept), not the resolved one
+    raw = Path(os.path.dirname(os.path.abspath(__file__)))
     dirs = []
     for d in sorted({p.parent for p in _sources()}):
         if user:
-            sub = d.name + "_" + hashlib.sha1(str(d).encode()).hexdigest()
+            here = raw / d.relative_to(_PKG)
+            sub = here.name + "_" + hashlib.sha1(str(here).encode()).hexdigest()
             dirs.append(Path(user) / sub)
         else:
             dirs.append(d / "__pycache__")
