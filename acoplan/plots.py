@@ -274,8 +274,8 @@ def clearance_profile(scenario, paths, ax=None, *, spacing_m: float | None = Non
     The values are ``acoplan.collision.scenario_model(scenario).values(points, need_m)``:
     certified lower bounds of the distance to the terrain, exact wherever it is below
     ``need_m`` (default 4 x the clearance, so the plotted range near the limit is exact;
-    above it a curve may be a looser bound). Points below the line are violations
-    (marked). gids ``clearance:NAME``, ``required``, ``violations:NAME``.
+    above it a curve may be a looser bound; under the terrain deeper than ``need_m``, the
+    vertical gap, also a lower bound). Points below the line are violations (marked). gids ``clearance:NAME``, ``required``, ``violations:NAME``.
     """
     from matplotlib.lines import Line2D
 
@@ -292,6 +292,11 @@ def clearance_profile(scenario, paths, ax=None, *, spacing_m: float | None = Non
     for name, p in ps.items():
         s, q = profile_samples(p, step)
         c = np.asarray(model.values(q, need), dtype=float)
+        # under the terrain the search stops at `need`: deeper, the vertical gap (no higher than the signed
+        # clearance there) keeps the curve a lower bound (it was floored at -need; an outside sweep)
+        deep = c <= -need
+        if deep.any():
+            c[deep] = np.minimum(c[deep], scenario.terrain.vertical_gap(q[deep]))
         style = line_style(name) if name != "path" else {"color": "#1f3b73", "linewidth": 1.5}
         ln, = ax.plot(s, c, gid=f"clearance:{name}", label=name, **style)
         handles.append(ln)

@@ -586,8 +586,11 @@ def main(argv=None) -> int:
     chosen_changes = config_changes(chosen)
     stored_changes = config_changes(aco.BEST)
     same_as_stored = chosen_changes == stored_changes
-    log(f"  chosen: {chosen_changes}" + ("" if same_as_stored else
-                                          f"  (differs from the stored aco.BEST: {stored_changes})"))
+    if args.skip_selection:
+        log(f"  skipped (--skip-selection): the stored aco.BEST is used: {stored_changes}")
+    else:
+        log(f"  chosen: {chosen_changes}" + ("" if same_as_stored else
+                                              f"  (differs from the stored aco.BEST: {stored_changes})"))
     best = aco.BEST if same_as_stored else dataclasses.replace(chosen, name="aco-best")
 
     # --- 1. ablation on the named scenarios
@@ -628,13 +631,14 @@ def main(argv=None) -> int:
           f"({', '.join(f'{w.name} {w.astar_m:.1f} m' for w in named)}); "
           f"it = optimal iteration; p = paired Wilcoxon signed-rank (two-sided, pairs = seeds) against the base; "
           f"time = median CPU seconds per run. {runner.runs} runs, {elapsed:.0f} s.", ""]
-    md += ["## aco-best: forward selection on generated worlds", "",
-           f"{len(tune)} generated worlds (generator seeds from {TUNE_SEEDS_FROM}; skipped {tune_skipped}), "
-           f"{len(tune_seeds)} seeds each. Stage *rules*: each round tries every option of the colony's rules "
-           f"not yet taken and keeps the lowest mean ratio if one-sided p < 0.05 against the current colony and "
-           f"its CPU time <= 2x aco-proposed's (paired timing on the first 5 worlds, seed 0; on all of them, "
-           f"twice, within 15 % of the limit); stage *tube*: the radius with the lowest mean ratio among those "
-           f"that beat that colony under the same two conditions; then the rules again, from there.", ""]
+    md += ["## aco-best: forward selection on generated worlds", ""]
+    if not args.skip_selection:
+        md += [f"{len(tune)} generated worlds (generator seeds from {TUNE_SEEDS_FROM}; skipped {tune_skipped}), "
+               f"{len(tune_seeds)} seeds each. Stage *rules*: each round tries every option of the colony's rules "
+               f"not yet taken and keeps the lowest mean ratio if one-sided p < 0.05 against the current colony and "
+               f"its CPU time <= 2x aco-proposed's (paired timing on the first 5 worlds, seed 0; on all of them, "
+               f"twice, within 15 % of the limit); stage *tube*: the radius with the lowest mean ratio among those "
+               f"that beat that colony under the same two conditions; then the rules again, from there.", ""]
     if steps:
         rows = []
         for st in steps:
@@ -653,9 +657,14 @@ def main(argv=None) -> int:
                      + ("" if math.isnan(c["time_ratio"]) else f", x{c['time_ratio']:.2f}") + ")"
                      for c in st["candidates"]]
             md.append(f"* round {st['round']}: " + "; ".join(cells))
-    md += ["", f"Chosen: `{chosen_changes}`" + ("" if same_as_stored else
-                                               f" (the stored `acoplan.aco.BEST` is `{stored_changes}`: update it)"),
-           ""]
+    if args.skip_selection:
+        # (no selection ran: the report must not read as if one had chosen it; an outside sweep)
+        md += ["Not run (`--skip-selection`): the colony below is the stored `acoplan.aco.BEST`, "
+               f"`{stored_changes}`.", ""]
+    else:
+        md += ["", f"Chosen: `{chosen_changes}`" + ("" if same_as_stored else
+                                                   f" (the stored `acoplan.aco.BEST` is `{stored_changes}`: update "
+                                                   f"it)"), ""]
 
     md += ["## Ablation", ""]
     for theta in ("printed", "heading"):

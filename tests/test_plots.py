@@ -162,6 +162,22 @@ class _Curve:
         return self._c(t, derivative)
 
 
+def test_clearance_profile_stays_a_lower_bound_deep_under_the_terrain(sc):
+    """A path straight through a hill: deeper than need_m under it the curve was floored at -need (-201 m
+    for a true -857 m; an outside sweep); it is now no higher than the signed clearance anywhere."""
+    h = float(sc.terrain.height(1000.0, 1000.0))
+    path = np.array([[200.0, 1000.0, 20.0], [1000.0, 1000.0, 20.0], [1800.0, 1000.0, 20.0]])
+    assert h > 20.0 + 4 * sc.clearance_m  # deeper than the default need under the summit
+    fig, ax = plt.subplots()
+    plots.clearance_profile(sc, {"through": path}, ax=ax)
+    s, q = plots.profile_samples(path, min(sc.world.cell_m[:2]) / 4.0)
+    got = _line(ax, "clearance:through").get_ydata()
+    signed = np.asarray(sc.terrain.clearance(q, cap_m=np.inf))
+    assert got.min() < -4 * sc.clearance_m - 1.0
+    assert (got <= signed + 1e-6).all()
+    plt.close(fig)
+
+
 def test_speed_profile_against_limits():
     traj = _Curve()
     axs = plots.speed_profile(traj, 12.0, 0.5, max_climb_mps=2.0, max_sink_mps=1.5)
