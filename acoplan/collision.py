@@ -751,13 +751,11 @@ class PathCheck:
     vertex inside the world box). ``min_clearance_m`` is the minimum of the
     clearance over the path sampled every ``spacing_m`` (so it can exceed the
     true minimum along the path by at most spacing_m / 2), with where it
-    occurs (``worst_point_m``). It is the *exact* minimum over the samples
-    whenever it is below ``PathCheck.clearance_cap_m(scenario)`` = max(4
-    clearance_m, 200 m), the range where anything depends on it. A value at
-    or above that cap says that every sample is at least that far from the
-    terrain; the number is then the exact clearance of one sample (the
-    lowest among the few samples with the smallest certified lower bound),
-    an upper estimate of the minimum.
+    occurs (``worst_point_m``). It is the *exact* minimum over the samples: below
+    ``PathCheck.clearance_cap_m(scenario)`` = max(4 clearance_m, 200 m) by
+    branch and bound on the samples' certified lower bounds, and at or above it
+    (every sample at least that far from the terrain) by bisection along the
+    path on the uncapped clearance, which is 1-Lipschitz (to 1e-6 m).
     """
 
     collision_free: bool

@@ -148,8 +148,8 @@ def test_check_path_on_random_points_computes_few_exact_clearances(sc, monkeypat
 
 
 def test_min_clearance_far_from_the_terrain_is_documented(sc):
-    # every sample far above the terrain: at least the cap away, and the value is an exact
-    # clearance of one of the samples (an upper estimate of the minimum)
+    # every sample far above the terrain: at least the cap away, and the value is the exact minimum
+    # over the samples (test_collision: ..._far_from_the_terrain_is_the_exact_minimum)
     path = np.array([[100.0, 100.0, 395.0], [900.0, 100.0, 395.0], [900.0, 900.0, 395.0]])
     sc_low = sc.replace(clearance_m=5.0)  # cap = max(4 * 5, 200) = 200 m
     cap = PathCheck.clearance_cap_m(sc_low)

@@ -974,3 +974,35 @@ def test_a_reload_sees_a_source_two_vrts_down_and_a_rewrite_that_kept_its_stamp(
     assert os.stat(tif).st_size == st.st_size and os.stat(tif).st_mtime_ns == st.st_mtime_ns
     after = Scenario.from_dict(d, source=str(tmp_path / "s.toml")).terrain.posts_z.max()
     assert after == pytest.approx(before + 50.0, abs=1e-3)
+
+
+def test_a_window_wider_than_a_utm_zone_gets_a_frame_true_to_scale(tmp_path):
+    """The UTM zone of the window's centre is off by 0.16 % on a window across two zones at the equator (an
+    outside sweep; a frame given in terrain.crs was refused for it): such a window gets a transverse Mercator
+    on its own central meridian, true to scale within 0.1 % (measured here with WGS 84 geodesics); a window
+    inside one zone keeps the zone."""
+    from pyproj import Geod
+
+    from acoplan.geo import frame_of
+
+    lon = np.arange(-0.7, 1.6, 0.01)
+    lat = np.arange(0.5, -0.5, -0.01)
+    z = 100.0 + 50.0 * np.sin(lon[None, :] * 3.0) * np.cos(lat[:, None] * 5.0)
+    tif = _write_tif(tmp_path / "equator.tif", z, from_origin(-0.705, 0.505, 0.01, 0.01), "EPSG:4326")
+
+    def load(box):
+        d = _dem_dict(tif, bounds_lonlat=box, resample_m=500.0)
+        d["world"]["cell_m"] = [1000.0, 1000.0, 50.0]
+        d["mission"].update(start_m=[5000.0, 5000.0, 450.0], goal_m=[20000.0, 20000.0, 450.0])
+        return Scenario.from_dict(d, source=str(tmp_path / "s.toml"))
+
+    wide = load([-0.6, -0.4, 0.6, 0.4])
+    assert "transverse Mercator" in wide.terrain.info["frame"], wide.terrain.info["frame"]
+    fr, g = frame_of(wide), Geod(ellps="WGS84")
+    for x in np.linspace(0.0, wide.size[0], 7):
+        for y in np.linspace(0.0, wide.size[1], 5):
+            ll = fr.to_lonlat_alt(np.array([[x - 5.0, y, 0.0], [x + 5.0, y, 0.0]]))
+            d = g.inv(ll[0, 0], ll[0, 1], ll[1, 0], ll[1, 1])[2]
+            assert abs(d / 10.0 - 1.0) <= 1e-3
+    inside = load([0.5, -0.4, 1.5, 0.4])
+    assert inside.geo.crs == "EPSG:32631"

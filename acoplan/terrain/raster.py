@@ -1658,6 +1658,12 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
         else:
             dst = CRS.from_user_input(utm_crs(lon_c, lat_c))
             why = f"the UTM zone of the window's centre ({lon_c:.5f}, {lat_c:.5f})"
+            d = _frame_distortion(dst, to_ll, (wx0, wy0, wx1, wy1))
+            if d is None or max(abs(d[0] - 1.0), abs(d[1] - 1.0)) > MAX_SCALE_ERROR:
+                # a window wider than a UTM zone keeps true to scale (an outside sweep: 0.16 % on a window
+                # across two zones at the equator, 0.33 % on one 422 km wide): a transverse Mercator on the
+                # window's own central meridian, its scale factor balancing the error over the window
+                dst, why = _window_tm(to_ll, (wx0, wy0, wx1, wy1), lon_c, d, win_key)
         same = dst.equals(src, ignore_axis_order=True) and axis_aligned
         spacing_src = (abs(tf.a), abs(tf.e))
         direct = same and (spec.resample_m is None or
@@ -1755,6 +1761,30 @@ def _frame_distortion(crs, to_ll, win):
         return float(1.0 / np.sqrt(lam_hi.max())), float(1.0 / np.sqrt(lam_lo.min()))
     except Exception:
         return None
+
+
+def _window_tm(to_ll, win, lon_c: float, utm_scale, win_key: str):
+    """(frame, why) for a window the UTM zone of its centre is not true to scale on: a transverse Mercator
+    on the window's central meridian with k_0 centring its scale range on 1; a DemError naming the window
+    key when even that is off by more than MAX_SCALE_ERROR (a window too wide for one planar frame)."""
+    from pyproj import CRS
+
+    def tm(k0):
+        return CRS.from_proj4(f"+proj=tmerc +lat_0=0 +lon_0={lon_c:.9f} +k_0={k0:.12f} +x_0=500000 +y_0=0 "
+                              f"+datum=WGS84 +units=m +no_defs +type=crs")
+
+    d = _frame_distortion(tm(1.0), to_ll, win)
+    if d is not None:
+        k0 = 2.0 / (d[0] + d[1])
+        frame = tm(k0)
+        d2 = _frame_distortion(frame, to_ll, win)
+        if d2 is not None and max(abs(d2[0] - 1.0), abs(d2[1] - 1.0)) <= MAX_SCALE_ERROR:
+            was = "" if utm_scale is None else f" (the UTM zone's scale there is {utm_scale[0]:.5g} to {utm_scale[1]:.5g})"
+            return frame, (f"a transverse Mercator on the window's central meridian ({lon_c:.5f}), k_0 = {k0:.7f}: "
+                           f"scale {d2[0]:.5g} to {d2[1]:.5g} over the window{was}")
+    got = "" if d is None else f" (a transverse Mercator on its central meridian has a scale of {d[0]:.5g} to {d[1]:.5g})"
+    raise DemError((win_key, f"the window is too wide for one planar frame true to scale within "
+                             f"{MAX_SCALE_ERROR:.1%}{got}: plan on a smaller window"))
 
 
 def _planar_enough(src, to_ll, win) -> bool:
