@@ -179,3 +179,28 @@ def test_files_of_the_output_names_it_did_not_write_are_left_alone(small_files, 
     err = capsys.readouterr().err
     assert "summary.txt" in err and "not written by this command" in err and len(err.strip().splitlines()) == 1
     assert (out / "summary.txt").read_text() == "my notes" and not (out / "path.csv").exists()
+
+
+def test_a_turn_that_runs_past_the_next_waypoint_is_not_covered():
+    """The turn offsets bound a turn that ends before the next one starts; an arc that runs past a short
+    next leg is not bounded by them, and the verdict says so (an outside sweep: 300 m off the legs against a
+    121 m bound)."""
+    import acoplan
+    from acoplan.waypoints import waypoints_from_points
+    from trajopt.mission import turns_covered
+
+    sc = acoplan.Scenario.from_dict({
+        "name": "flat", "world": {"size_m": [3000.0, 3000.0, 600.0], "cell_m": 100.0},
+        "terrain": {"base_m": 0.0, "peaks": [{"x_m": 2900.0, "y_m": 2900.0, "h_m": 10.0, "sx_m": 50.0,
+                                              "sy_m": 50.0}]},
+        "mission": {"start_m": [100.0, 100.0, 300.0], "goal_m": [2000.0, 800.0, 300.0], "clearance_m": 30.0},
+        "vehicle": {"v_max_mps": 20.0, "a_max_mps2": 4.0, "min_turn_radius_m": 500.0}})
+    pts = [[100.0, 100.0, 300.0], [1500.0, 100.0, 300.0], [1504.0, 103.0, 300.0], [2000.0, 800.0, 300.0]]
+    wp = waypoints_from_points(sc, pts, turn_radius_m=500.0, min_acceptance_m=1.0)
+    ok, why = turns_covered(sc, wp)
+    assert not ok and "past where the next turn starts" in why, why
+    # the same turn with a long next leg is bounded by the offsets (and the flat world covers them)
+    wp = waypoints_from_points(sc, [[100.0, 100.0, 300.0], [1500.0, 100.0, 300.0], [2000.0, 800.0, 300.0]],
+                               turn_radius_m=500.0, min_acceptance_m=1.0)
+    ok, why = turns_covered(sc, wp)
+    assert ok, why

@@ -260,6 +260,22 @@ def turns_covered(sc, wp) -> tuple[bool, str]:
     P = np.asarray(wp.positions_m, dtype=float)
     if d <= 0.0 or len(P) < 3:
         return True, "no turn leaves the legs"
+    # the offsets hold for a turn that ends on its next leg before the next turn starts: from the acceptance
+    # radius a before the waypoint, an arc of radius R through dpsi ends R sin(dpsi) - a cos(dpsi) along the
+    # next leg (an outside sweep: arcs running past a 5 m leg left the legs by 300 m against a 121 m bound)
+    a = np.asarray(wp.acceptance_radius_m, dtype=float)
+    ang = np.asarray(wp.turn_angle_rad, dtype=float)
+    R = float(wp.turn_radius_m)
+    legs = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    for i in range(1, len(P) - 1):
+        if ang[i] <= 0.0:
+            continue
+        end = R * math.sin(ang[i]) - a[i] * math.cos(ang[i])
+        room = legs[i] - a[i + 1]
+        if end > room + 1e-9:
+            return False, (f"NOT covered: the turn at waypoint {i} ends {end:.1f} m along its next leg, past where "
+                           f"the next turn starts ({room:.1f} m): the offsets do not bound it (a smaller "
+                           f"--tolerance-m gives smaller acceptance radii; a slower vehicle, tighter turns)")
     short = []
     c = float(sc.clearance_m)
     if not check_path(sc, P, model=scenario_model(sc, clearance_m=c + d)).collision_free:
