@@ -275,7 +275,8 @@ def clearance_profile(scenario, paths, ax=None, *, spacing_m: float | None = Non
     certified lower bounds of the distance to the terrain, exact wherever it is below
     ``need_m`` (default 4 x the clearance, so the plotted range near the limit is exact;
     above it a curve may be a looser bound; under the terrain deeper than ``need_m``, the
-    vertical gap, also a lower bound). Points below the line are violations (marked). gids ``clearance:NAME``, ``required``, ``violations:NAME``.
+    vertical gap, also a lower bound). Points below the line are violations (marked).
+    gids ``clearance:NAME``, ``required``, ``violations:NAME``.
     """
     from matplotlib.lines import Line2D
 

@@ -118,8 +118,8 @@ def plan_stage(problem, planner: str, seed: int | None, options: dict | None = N
         # planner returning NaN "successes" scored 100 %; an outside sweep)
         rec.claimed_free = res.status == "success"
         rec.collision_free = False
-        rec.check_message = f"the planner's path has non-finite coordinates ({int((~np.isfinite(path)).any(axis=1).sum())} " \
-                            f"of its {len(path)} points): not a path"
+        n_bad = int((~np.isfinite(path)).any(axis=1).sum())
+        rec.check_message = f"the planner's path has non-finite coordinates ({n_bad} of its {len(path)} points): not a path"
         return rec
     if len(path):
         rec.path_m = path

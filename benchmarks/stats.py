@@ -22,7 +22,8 @@ no score there (NaN) and that world leaves every comparison involving it.
   two-sided, zero differences dropped) on the per-world log ratio
   ``log(score_A / score_B)`` (scale-free: a 10 km world does not outweigh a
   1 km one; a failure on one side is a difference larger than any finite one;
-  worlds where both failed are left out of the pair), with Holm's correction over the pairs of one table;
+  worlds where both failed are left out of the pair), with Holm's correction
+  over the pairs of one table;
 * **performance profiles** (Dolan & Moré 2002): per world the ratio of a
   label's score to the best score of the stage there; rho(tau) = the fraction
   of worlds with ratio <= tau.

@@ -1640,13 +1640,12 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
             # planned in Web Mercator at 60 N, where a frame metre is half a ground metre: a path certified
             # 30 m from the terrain passed 17 m from it)
             d = _frame_distortion(user, to_ll, (wx0, wy0, wx1, wy1))
-            if d is None or max(abs(d[0] - 1.0), abs(d[1] - 1.0)) > MAX_SCALE_ERROR:
+            if not _true_to_scale(d):
                 what = ("pyproj cannot map the window into it" if d is None else
                         f"its scale there is {d[0]:.5g}" if d[1] - d[0] < 5e-6 else
                         f"its scale there is {d[0]:.5g} to {d[1]:.5g} (by place and direction)")
-                named = user.name if user.name and user.name != "unknown" else repr(spec.crs)
-                raise DemError(("terrain.crs", f"{named} cannot be the world's frame over this window: {what}, "
-                                               f"and a frame's metres must be ground metres (scale within "
+                raise DemError(("terrain.crs", f"{_crs_label(user, spec.crs)} cannot be the world's frame over "
+                                               f"this window: {what}, and a frame's metres must be ground metres (scale within "
                                                f"{MAX_SCALE_ERROR:.1%} of 1) for clearances and lengths to hold; "
                                                f"leave terrain.crs out (the window's UTM zone is used) or give a "
                                                f"conformal CRS true to scale there"))
@@ -1659,7 +1658,7 @@ def _read_dem(spec: DemSpec, cell_m, top_m: float, max_nodes: int) -> DemWorld:
             dst = CRS.from_user_input(utm_crs(lon_c, lat_c))
             why = f"the UTM zone of the window's centre ({lon_c:.5f}, {lat_c:.5f})"
             d = _frame_distortion(dst, to_ll, (wx0, wy0, wx1, wy1))
-            if d is None or max(abs(d[0] - 1.0), abs(d[1] - 1.0)) > MAX_SCALE_ERROR:
+            if not _true_to_scale(d):
                 # a window wider than a UTM zone keeps true to scale (an outside sweep: 0.16 % on a window
                 # across two zones at the equator, 0.33 % on one 422 km wide): a transverse Mercator on the
                 # window's own central meridian, its scale factor balancing the error over the window
@@ -1763,6 +1762,18 @@ def _frame_distortion(crs, to_ll, win):
         return None
 
 
+def _true_to_scale(d) -> bool:
+    """Is a scale range of :func:`_frame_distortion` (None: unknown) within MAX_SCALE_ERROR of 1?"""
+    return d is not None and max(abs(d[0] - 1.0), abs(d[1] - 1.0)) <= MAX_SCALE_ERROR
+
+
+def _crs_label(crs, given=None) -> str:
+    """A CRS's name for a message, or the text it was given as when PROJ calls it "unknown"."""
+    if crs.name and crs.name != "unknown":
+        return crs.name
+    return repr(given) if given else "the frame"
+
+
 def _window_tm(to_ll, win, lon_c: float, utm_scale, win_key: str):
     """(frame, why) for a window the UTM zone of its centre is not true to scale on: a transverse Mercator
     on the window's central meridian with k_0 centring its scale range on 1; a DemError naming the window
@@ -1778,11 +1789,13 @@ def _window_tm(to_ll, win, lon_c: float, utm_scale, win_key: str):
         k0 = 2.0 / (d[0] + d[1])
         frame = tm(k0)
         d2 = _frame_distortion(frame, to_ll, win)
-        if d2 is not None and max(abs(d2[0] - 1.0), abs(d2[1] - 1.0)) <= MAX_SCALE_ERROR:
-            was = "" if utm_scale is None else f" (the UTM zone's scale there is {utm_scale[0]:.5g} to {utm_scale[1]:.5g})"
+        if _true_to_scale(d2):
+            was = ("" if utm_scale is None else
+                   f" (the UTM zone's scale there is {utm_scale[0]:.5g} to {utm_scale[1]:.5g})")
             return frame, (f"a transverse Mercator on the window's central meridian ({lon_c:.5f}), k_0 = {k0:.7f}: "
                            f"scale {d2[0]:.5g} to {d2[1]:.5g} over the window{was}")
-    got = "" if d is None else f" (a transverse Mercator on its central meridian has a scale of {d[0]:.5g} to {d[1]:.5g})"
+    got = ("" if d is None else
+           f" (a transverse Mercator on its central meridian has a scale of {d[0]:.5g} to {d[1]:.5g})")
     raise DemError((win_key, f"the window is too wide for one planar frame true to scale within "
                              f"{MAX_SCALE_ERROR:.1%}{got}: plan on a smaller window"))
 
@@ -1792,8 +1805,7 @@ def _planar_enough(src, to_ll, win) -> bool:
     every direction (measured against WGS 84 geodesics on a 9 x 9 lattice over it: :func:`_frame_distortion`)?"""
     if metric_crs_problem(src):
         return False
-    d = _frame_distortion(src, to_ll, win)
-    return d is not None and max(abs(d[0] - 1.0), abs(d[1] - 1.0)) <= MAX_SCALE_ERROR
+    return _true_to_scale(_frame_distortion(src, to_ll, win))
 
 
 def _posts_problem(nx: int, ny: int, spacing: float, key: str) -> DemError | None:
@@ -1988,8 +2000,8 @@ def _read_resampled(ds, spec, src, dst, win, win_key, cell_m, top_m, max_nodes, 
             from None
     X0, Y0, X1, Y1 = _inscribed(q)
     if not (X0 < X1 and Y0 < Y1):
-        named = dst.name if dst.name and dst.name != "unknown" else (repr(spec.crs) if spec.crs else "the frame")
-        raise DemError((win_key, f"the window is too small or too distorted to hold a rectangle in {named} (a frame "
+        raise DemError((win_key, f"the window is too small or too distorted to hold a rectangle in "
+                                 f"{_crs_label(dst, spec.crs)} (a frame "
                                  f"mirrored or turned far from east/north leaves no rectangle of the window along "
                                  f"its axes)"))
     # the source's post spacing in metres at the window's centre (for the default and the resampling)
